@@ -1,0 +1,5 @@
+"""``erti reconstruct``: not implemented yet."""
+
+
+def register(subparsers) -> None:
+    """Add the ``reconstruct`` subcommand (placeholder until implemented)."""

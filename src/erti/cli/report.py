@@ -1,0 +1,5 @@
+"""``erti report``: not implemented yet."""
+
+
+def register(subparsers) -> None:
+    """Add the ``report`` subcommand (placeholder until implemented)."""
