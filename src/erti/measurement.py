@@ -160,7 +160,12 @@ class Measurement:
                 raise ErtiError(f"{src}: irf must be 1-D with an odd number of samples")
             if not np.all(np.isfinite(irf)) or np.any(irf < 0) or irf.sum() <= 0:
                 raise ErtiError(f"{src}: irf must be finite, non-negative and not all zero")
-            irf = irf / irf.sum()
+            # Normalise only if needed, so that validation is idempotent (replace() and
+            # file round trips must not nudge the last bits of an already-unit IRF).
+            if abs(irf.sum() - 1.0) > 1e-12:
+                irf = irf / irf.sum()
+            else:
+                irf = irf.copy()
             irf.setflags(write=False)
             object.__setattr__(self, "irf", irf)
 
