@@ -1,0 +1,251 @@
+"""erti's native measurement format: a self-describing, versioned HDF5 file.
+
+Layout (``format_version = 1``)::
+
+    /                        attrs: format = "erti-measurement", format_version = 1,
+                                    erti_version, bin_width_s, dwell_s,
+                                    first_bin_known (bool), first_bin_s (only if known)
+    /counts                  int (num_spots, num_bins), gzip; attr axes = "spot, time_bin"
+    /spot_angles_rad         float64 (num_spots,)
+    /irf                     float64 (num_irf_bins,), optional; attr bin_width_s
+    /truth                   group, optional: attr scene_json (Scene.to_dict() as JSON,
+                             the authoritative copy), attr name, datasets
+                             walls (n, 6)      [x0, y0, x1, y1, height_m, albedo],
+                             cylinders (n, 5)  [x, y, radius_m, height_m, albedo],
+                             attrs ceiling_height_m, ceiling_albedo (if a ceiling)
+    /provenance              group; attrs source, format, reader_version, notes
+
+Writing then reading gives back every field exactly (floats are stored as float64,
+the scene through ``repr``-exact JSON).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from erti.errors import ErtiError
+from erti.io.atomic import atomic_path
+from erti.measurement import Measurement, Provenance
+from erti.scene import Scene
+
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "read_hdf5", "write_measurement"]
+
+#: Value of the root ``format`` attribute.
+FORMAT_NAME = "erti-measurement"
+
+#: Current layout version (root ``format_version`` attribute).
+FORMAT_VERSION = 1
+
+
+def _h5py():
+    try:
+        import h5py
+    except ImportError:  # pragma: no cover - h5py is a core dependency
+        raise ErtiError("reading/writing HDF5 needs h5py: pip install h5py") from None
+    return h5py
+
+
+def _count_dtype(counts: np.ndarray) -> np.dtype:
+    """The smallest unsigned integer type holding every count (uint16 for 2020 data)."""
+    top = int(counts.max()) if counts.size else 0
+    for dt in (np.uint8, np.uint16, np.uint32):
+        if top <= np.iinfo(dt).max:
+            return np.dtype(dt)
+    return np.dtype(np.int64)
+
+
+def _write_truth(group, scene: Scene) -> None:
+    group.attrs["scene_json"] = json.dumps(scene.to_dict())
+    group.attrs["name"] = scene.name
+    walls = np.array(
+        [[*w.p0, *w.p1, w.height_m, w.albedo] for w in scene.walls], dtype=float
+    ).reshape(-1, 6)
+    ds = group.create_dataset("walls", data=walls)
+    ds.attrs["columns"] = "x0_m, y0_m, x1_m, y1_m, height_m, albedo"
+    cyls = np.array(
+        [[*c.center, c.radius_m, c.height_m, c.albedo] for c in scene.cylinders], dtype=float
+    ).reshape(-1, 5)
+    ds = group.create_dataset("cylinders", data=cyls)
+    ds.attrs["columns"] = "x_m, y_m, radius_m, height_m, albedo"
+    if scene.ceiling is not None:
+        group.attrs["ceiling_height_m"] = float(scene.ceiling.height_m)
+        group.attrs["ceiling_albedo"] = float(scene.ceiling.albedo)
+
+
+def write_measurement(meas: Measurement, path: str | os.PathLike) -> None:
+    """Write a measurement to erti's HDF5 format, atomically.
+
+    Parameters
+    ----------
+    meas : Measurement
+    path : path-like
+        Destination (conventionally ``*.h5``). Its folder must exist; an existing file
+        is replaced only once the new one is complete.
+
+    Raises
+    ------
+    ErtiError
+        If the destination cannot be written.
+    """
+    from erti import __version__
+
+    h5py = _h5py()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        try:
+            with h5py.File(tmp, "w") as f:
+                f.attrs["format"] = FORMAT_NAME
+                f.attrs["format_version"] = FORMAT_VERSION
+                f.attrs["erti_version"] = __version__
+                f.attrs["bin_width_s"] = float(meas.bin_width_s)
+                f.attrs["dwell_s"] = float(meas.dwell_s)
+                f.attrs["first_bin_known"] = meas.first_bin_s is not None
+                if meas.first_bin_s is not None:
+                    f.attrs["first_bin_s"] = float(meas.first_bin_s)
+                ds = f.create_dataset(
+                    "counts",
+                    data=meas.counts.astype(_count_dtype(meas.counts)),
+                    compression="gzip",
+                    shuffle=True,
+                )
+                ds.attrs["axes"] = "spot, time_bin"
+                ds = f.create_dataset("spot_angles_rad", data=np.asarray(meas.spot_angles_rad))
+                ds.attrs["units"] = "rad"
+                if meas.irf is not None:
+                    ds = f.create_dataset("irf", data=np.asarray(meas.irf, dtype=float))
+                    ds.attrs["bin_width_s"] = float(meas.bin_width_s)
+                if meas.truth is not None:
+                    _write_truth(f.create_group("truth"), meas.truth)
+                prov = f.create_group("provenance")
+                for key in ("source", "format", "reader_version", "notes"):
+                    prov.attrs[key] = str(getattr(meas.provenance, key))
+        except OSError as exc:
+            raise ErtiError(f"{path}: cannot write HDF5 file: {exc}") from None
+
+
+def _attr(obj, key: str, path: Path, where: str = ""):
+    if key not in obj.attrs:
+        raise ErtiError(f"{path}: missing attribute {where}{key!r}")
+    value = obj.attrs[key]
+    return value.decode() if isinstance(value, bytes) else value
+
+
+def _float_attr(obj, key: str, path: Path) -> float:
+    value = np.asarray(_attr(obj, key, path))
+    if value.dtype.kind not in "iuf" or value.size != 1:
+        raise ErtiError(f"{path}: attribute {key!r} must be a number, got {value!r}")
+    return float(value.reshape(()))
+
+
+def _dataset(f, key: str, path: Path, ndim: int) -> np.ndarray:
+    h5py = _h5py()
+    if key not in f or not isinstance(f[key], h5py.Dataset):
+        raise ErtiError(f"{path}: missing dataset {key!r}")
+    value = f[key][()]
+    value = np.asarray(value)
+    if value.ndim != ndim or value.dtype.kind not in "iufb":
+        raise ErtiError(
+            f"{path}: dataset {key!r} must be a {ndim}-D numeric array, "
+            f"got {value.dtype} of shape {value.shape}"
+        )
+    return value
+
+
+def _read_truth(group, path: Path) -> Scene:
+    text = _attr(group, "scene_json", path, "truth/")
+    try:
+        d = json.loads(text)
+    except (TypeError, ValueError) as exc:
+        raise ErtiError(f"{path}: truth/scene_json is not valid JSON: {exc}") from None
+    return Scene.from_dict(d, source=f"{path}: truth")
+
+
+def _check_format(f, path: Path) -> None:
+    fmt = f.attrs.get("format")
+    fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+    if fmt != FORMAT_NAME:
+        raise ErtiError(
+            f"{path}: not an erti measurement file (format attribute {fmt!r}, "
+            f"expected {FORMAT_NAME!r})"
+        )
+    version = f.attrs.get("format_version")
+    try:
+        version = int(np.asarray(version).reshape(()))
+    except (TypeError, ValueError):
+        raise ErtiError(f"{path}: missing or invalid format_version attribute") from None
+    if version != FORMAT_VERSION:
+        raise ErtiError(
+            f"{path}: measurement format version {version} is not supported by this erti "
+            f"(reads version {FORMAT_VERSION}); upgrade erti or re-export the file"
+        )
+
+
+def read_hdf5(path: str | os.PathLike) -> Measurement:
+    """Read a measurement written by :func:`write_measurement`.
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    Measurement
+        Exactly the measurement that was written, provenance included.
+
+    Raises
+    ------
+    ErtiError
+        One line naming the file and the problem: not HDF5 or truncated, wrong
+        ``format`` or unsupported ``format_version``, missing or malformed datasets,
+        invalid contents.
+    """
+    h5py = _h5py()
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ErtiError(f"{path}: cannot open HDF5 file (truncated or corrupt?): {exc}") from None
+    try:
+        with f:
+            _check_format(f, path)
+            counts = _dataset(f, "counts", path, 2)
+            angles = _dataset(f, "spot_angles_rad", path, 1)
+            bin_width_s = _float_attr(f, "bin_width_s", path)
+            dwell_s = _float_attr(f, "dwell_s", path)
+            first_known = bool(_attr(f, "first_bin_known", path))
+            first_bin_s = _float_attr(f, "first_bin_s", path) if first_known else None
+            irf = _dataset(f, "irf", path, 1) if "irf" in f else None
+            truth = _read_truth(f["truth"], path) if "truth" in f else None
+            if "provenance" not in f:
+                raise ErtiError(f"{path}: missing group 'provenance'")
+            prov = f["provenance"]
+            provenance = Provenance(
+                **{
+                    k: str(_attr(prov, k, path, "provenance/"))
+                    for k in ("source", "format", "reader_version", "notes")
+                }
+            )
+    except ErtiError:
+        raise
+    except Exception as exc:  # h5py raises OSError/KeyError/... on damaged files
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ErtiError(
+            f"{path}: cannot read HDF5 file (truncated or corrupt?): {detail}"
+        ) from None
+
+    # Validate with this file named in any error, then restore the stored provenance.
+    meas = Measurement(
+        counts=counts,
+        bin_width_s=bin_width_s,
+        spot_angles_rad=angles,
+        dwell_s=dwell_s,
+        first_bin_s=first_bin_s,
+        irf=irf,
+        truth=truth,
+        provenance=Provenance(source=str(path), format="erti-hdf5"),
+    )
+    return meas.replace(provenance=provenance)

@@ -1,0 +1,283 @@
+"""Reader for the 2020 ERTI ``.mat`` files (Rapp et al., Nat. Commun. 11, 5929, 2020).
+
+Two families of MATLAB v5 files (see ``/work/shared/data/erti2020/README.md``):
+
+* **Experimental** (``<scene>_<dwell>s.mat``): ``Y`` (spots x bins, uint16) or, in the
+  ``mannequins_*`` files, ``histData`` (bins x spots); ``binRes`` (s); ``dwellSeconds``
+  (s). Spot angles are not stored: the 2020 convention
+  (:func:`erti.measurement.default_spot_angles_rad`, span 0.95 pi) is used.
+* **Synthetic** (``synthetic_*.mat``): ``histData`` (2000 bins x 49 spots), the noiseless
+  ``measurement`` (4170 x 49), ``binRes`` and a ``params`` struct whose ``laser_pos``
+  (49 x 3, m) gives the spot positions, hence their polar angles.
+
+Time origin (``first_bin_s``)
+-----------------------------
+Experimental files: bin 0 starts at the return from the edge base, the authors' own
+convention (their ranges are ``t_bin * c * Tbin / 2``, see
+``reference_out_staircase_30s.mat``), so ``first_bin_s = 0.0``.
+
+Synthetic files, what the data show (erti 0.1, all five files agree):
+
+* ``histData[:, k]`` is a Poisson draw of ``5.0e5 * measurement[:2000, 48 - k] + 99``
+  (reduced chi-square 1.01 per bin; 125 with the columns in the same order). So
+  ``histData`` is the first 2000 bins of ``measurement`` with no time shift and no extra
+  blur, and ``measurement`` stores the spots in *reverse* order. ``histData`` column
+  ``k`` matches ``laser_pos`` row ``k``: its total grows with ``k`` as the spot swings
+  from -5.7 deg (seeing a sliver of the hidden scene) to -174.3 deg (seeing nearly all).
+* ``measurement`` has 4170 bins = ceil(20 m / (c * 16 ps)): a time axis covering 0 to
+  20 m of path length from time zero. Bin 0 therefore starts at t = 0 of the authors'
+  simulator and ``first_bin_s = 0.0``.
+* The earliest return moves from bin 510 (spot 48) to bin 515 (spot 0): 5 bins, about
+  the 2 cm of the laser arc. The simulator's time of flight thus depends on the spot
+  position (and probably runs to ``params.FOV_center``, 0.2 m from the edge), not the
+  confocal ``2R/c`` from the edge base that erti's model assumes; expect offsets of a
+  few centimetres of range, up to about +-0.2 m depending on azimuth if the return leg
+  goes to ``FOV_center``. This is recorded in ``Provenance.notes``.
+* Pulse shape: the sharpest features of ``measurement`` have a Gaussian-like slope of
+  sigma 0.14 ns (median over 60 edges; derivative FWHM 0.34 ns) with a support of
+  about 0.7 ns. ``laser_pulse_width`` (0.7 ns) is therefore the full width (about
+  +-2.5 sigma) of a pulse already convolved into the data. The reader stores that
+  instrument response as a Gaussian IRF with ``sigma = laser_pulse_width / 5``.
+* No dwell time is stored: ``dwell_s = 1.0`` (a placeholder), said in the notes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from erti.constants import DEFAULT_SPOT_SPAN_RAD
+from erti.errors import ErtiError
+from erti.measurement import Measurement, Provenance, default_spot_angles_rad
+
+__all__ = ["gaussian_irf", "read_mat"]
+
+#: Ratio of the synthetic files' ``laser_pulse_width`` to the Gaussian sigma of the
+#: pulse measured in their noiseless ``measurement`` (0.7 ns / 0.14 ns).
+PULSE_WIDTH_PER_SIGMA = 5.0
+
+#: Synthetic files carry no dwell time; this placeholder is used instead (s).
+SYNTHETIC_DWELL_S = 1.0
+
+
+def gaussian_irf(sigma_s: float, bin_width_s: float, num_sigma: float = 4.0) -> np.ndarray:
+    """A Gaussian instrument response sampled on the histogram bins.
+
+    Each sample is the Gaussian's integral over one bin centred on ``j * bin_width_s``
+    (``j = -n .. n``), so the response is exact for any sigma, however small.
+
+    Parameters
+    ----------
+    sigma_s : float
+        Standard deviation (s), > 0.
+    bin_width_s : float
+        Bin width (s), > 0.
+    num_sigma : float
+        Half-length of the support, in sigmas.
+
+    Returns
+    -------
+    ndarray of shape (2 n + 1,)
+        Odd length, time zero at the centre sample, summing to 1.
+    """
+    from scipy.special import erf
+
+    half = max(1, math.ceil(num_sigma * sigma_s / bin_width_s))
+    edges = (np.arange(-half, half + 2) - 0.5) * bin_width_s
+    cdf = 0.5 * (1.0 + erf(edges / (math.sqrt(2.0) * sigma_s)))
+    irf = np.diff(cdf)
+    return irf / irf.sum()
+
+
+def _load(path: Path) -> dict:
+    import scipy.io
+
+    try:
+        return scipy.io.loadmat(str(path), squeeze_me=False, struct_as_record=False)
+    except Exception as exc:  # scipy raises ValueError, TypeError, OSError, zlib.error, ...
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ErtiError(
+            f"{path}: cannot read MATLAB file (truncated or corrupt?): {detail}"
+        ) from None
+
+
+def _scalar(d: dict, key: str, path: Path) -> float:
+    if key not in d:
+        raise ErtiError(f"{path}: missing variable {key!r}")
+    value = np.asarray(d[key])
+    if value.dtype.kind not in "iufb" or value.size != 1:
+        raise ErtiError(
+            f"{path}: variable {key!r} must be a single number, "
+            f"got {value.dtype} array of shape {value.shape}"
+        )
+    return float(value.reshape(()))
+
+
+def _positive(value: float, key: str, path: Path) -> float:
+    if not math.isfinite(value) or value <= 0:
+        raise ErtiError(f"{path}: {key} must be a positive number of seconds, got {value}")
+    return value
+
+
+def _counts(d: dict, path: Path) -> tuple[np.ndarray, str]:
+    """The histograms as (spots, bins) and the variable they came from."""
+    if "Y" in d:
+        key, transpose = "Y", False
+    elif "histData" in d:
+        key, transpose = "histData", True
+    else:
+        raise ErtiError(f"{path}: missing variable 'Y' or 'histData' (the photon counts)")
+    value = np.asarray(d[key])
+    if value.ndim != 2 or value.dtype.kind not in "iufb":
+        layout = "bins x spots" if transpose else "spots x bins"
+        raise ErtiError(
+            f"{path}: variable {key!r} must be a 2-D numeric array ({layout}), "
+            f"got {value.dtype} array of shape {value.shape}"
+        )
+    return (value.T if transpose else value), key
+
+
+def _struct_field(struct, name: str, path: Path):
+    arr = np.asarray(struct)
+    if arr.size != 1 or not hasattr(arr.flat[0], "_fieldnames"):
+        raise ErtiError(f"{path}: variable 'params' must be a MATLAB struct")
+    s = arr.flat[0]
+    if name not in s._fieldnames:
+        raise ErtiError(f"{path}: missing field params.{name}")
+    return getattr(s, name)
+
+
+def _synthetic_angles(params, num_spots: int, path: Path) -> np.ndarray:
+    pos = np.asarray(_struct_field(params, "laser_pos", path))
+    if pos.dtype.kind not in "iuf" or pos.shape != (num_spots, 3):
+        raise ErtiError(
+            f"{path}: params.laser_pos must be a ({num_spots}, 3) array of spot positions, "
+            f"got shape {pos.shape}"
+        )
+    angles = np.arctan2(pos[:, 1], pos[:, 0])
+    if not np.all(np.isfinite(angles)) or np.any(angles > 0) or np.any(angles < -np.pi):
+        raise ErtiError(f"{path}: params.laser_pos spots must lie on the visible side (y <= 0)")
+    if np.any(np.diff(angles) >= 0):
+        raise ErtiError(
+            f"{path}: params.laser_pos polar angles must be strictly decreasing (scan order)"
+        )
+    return angles
+
+
+def _synthetic_irf(params, bin_width_s: float, path: Path) -> tuple[np.ndarray | None, str]:
+    try:
+        width = np.asarray(_struct_field(params, "laser_pulse_width", path), dtype=float)
+    except (ErtiError, TypeError, ValueError):
+        return None, "no usable params.laser_pulse_width: no IRF stored"
+    if width.size != 1 or not np.isfinite(width).all() or float(width.flat[0]) <= 0:
+        return None, "no usable params.laser_pulse_width: no IRF stored"
+    width_s = float(width.flat[0])
+    sigma_s = width_s / PULSE_WIDTH_PER_SIGMA
+    note = (
+        f"IRF: Gaussian, sigma = laser_pulse_width / {PULSE_WIDTH_PER_SIGMA:g} = "
+        f"{sigma_s * 1e12:.0f} ps (FWHM {2.3548 * sigma_s * 1e12:.0f} ps), matching the "
+        "pulse blur measured in the file's noiseless 'measurement'; the blur is already "
+        "in the counts"
+    )
+    return gaussian_irf(sigma_s, bin_width_s), note
+
+
+def read_mat(path: str | os.PathLike, *, spot_span_rad: float | None = None) -> Measurement:
+    """Read a 2020 ERTI measurement file (MATLAB v5).
+
+    Parameters
+    ----------
+    path : path-like
+        One of the 2020 experimental or synthetic ``.mat`` files.
+    spot_span_rad : float or None
+        Angular span of the spot arc for files that store no spot angles (the
+        experimental ones); default ``DEFAULT_SPOT_SPAN_RAD`` (0.95 pi). Giving it for a
+        file that stores its angles (the synthetic ones) is an error.
+
+    Returns
+    -------
+    Measurement
+        ``counts`` of shape (num_spots, num_bins); see the module docstring for the
+        time origin, spot order and IRF of the synthetic files.
+
+    Raises
+    ------
+    ErtiError
+        One line naming the file and the problem: unreadable or truncated file, the
+        authors' reconstruction result instead of a measurement, missing or wrongly
+        shaped variables, invalid counts, fewer than 2 spots, non-positive bin width.
+    """
+    from erti import __version__
+
+    path = Path(path)
+    d = _load(path)
+    if "point_cloud" in d:
+        raise ErtiError(
+            f"{path}: this is an erti2020 reconstruction result (point_cloud), not a measurement"
+        )
+    counts, counts_key = _counts(d, path)
+    if counts.shape[0] < 2:
+        raise ErtiError(f"{path}: need at least 2 spots, got {counts.shape[0]}")
+    bin_width_s = _positive(_scalar(d, "binRes", path), "binRes (bin width)", path)
+    notes: list[str] = [
+        f"counts from {counts_key!r}" + (" (transposed)" if counts_key == "histData" else "")
+    ]
+    irf = None
+
+    if "params" in d:  # synthetic: spot positions stored, no dwell
+        angles = _synthetic_angles(d["params"], counts.shape[0], path)
+        if spot_span_rad is not None:
+            raise ErtiError(
+                f"{path}: the file stores its spot positions (params.laser_pos); "
+                "a spot span applies only to files without them"
+            )
+        notes.append("spot angles from params.laser_pos: atan2(y, x)")
+        dwell_s = SYNTHETIC_DWELL_S
+        notes.append(f"no dwell time stored: dwell_s = {SYNTHETIC_DWELL_S:g} s (placeholder)")
+        notes.append(
+            "time origin: bin 0 starts at t = 0 of the authors' simulator (its 4170-bin "
+            "noiseless 'measurement' spans 0-20 m of path; histData is its first bins, "
+            "unshifted); that simulator's time of flight depends on the spot position "
+            "(onset moves 5 bins across the arc) and likely ends at params.FOV_center, "
+            "so it is not exactly the confocal 2R/c from the edge base"
+        )
+        notes.append("the file's 'measurement' field stores the spots in reverse order; unused")
+        irf, irf_note = _synthetic_irf(d["params"], bin_width_s, path)
+        notes.append(irf_note)
+    else:  # experimental
+        dwell_s = _positive(_scalar(d, "dwellSeconds", path), "dwellSeconds (dwell)", path)
+        span = DEFAULT_SPOT_SPAN_RAD if spot_span_rad is None else float(spot_span_rad)
+        try:
+            angles = default_spot_angles_rad(counts.shape[0], span)
+        except ErtiError as exc:
+            raise ErtiError(f"{path}: {exc}") from None
+        source = "default" if spot_span_rad is None else "given"
+        notes.append(
+            f"spot angles not stored: evenly spaced over a {source} span of "
+            f"{math.degrees(span):.2f} deg (erti-model.md, Frame and wedges)"
+        )
+        notes.append(
+            "time origin: bin 0 starts at the return from the edge base "
+            "(the authors' convention, range = t_bin * c * Tbin / 2)"
+        )
+
+    provenance = Provenance(source=str(path), format="erti2020-mat", reader_version="")
+    meas = Measurement(
+        counts=counts,
+        bin_width_s=bin_width_s,
+        spot_angles_rad=angles,
+        dwell_s=dwell_s,
+        first_bin_s=0.0,
+        irf=irf,
+        provenance=provenance,
+    )
+    provenance = Provenance(
+        source=str(path),
+        format="erti2020-mat",
+        reader_version=__version__,
+        notes="; ".join(notes),
+    )
+    return meas.replace(provenance=provenance)
