@@ -278,6 +278,6 @@ def read_mat(path: str | os.PathLike, *, spot_span_rad: float | None = None) -> 
         source=str(path),
         format="erti2020-mat",
         reader_version=__version__,
-        notes="; ".join(notes),
+        notes="\n".join(notes),
     )
     return meas.replace(provenance=provenance)
