@@ -1,0 +1,4 @@
+"""Built-in hidden scenes (YAML), listed by ``erti simulate --list``.
+
+Load them with :func:`erti.simulate.load_scene` by name (``"staircase"``, ...).
+"""

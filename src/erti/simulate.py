@@ -1,0 +1,406 @@
+"""The simulator: a hidden scene -> a :class:`~erti.measurement.Measurement` with photon noise.
+
+Model (docs/simulator.md): for spot ``k`` and time bin ``i``,
+
+    mean[k, i] = dwell_s * ( gain * (irf * h_k)[i]
+                             + visible_counts_per_bin_per_s
+                             + background_counts_per_bin_per_s )            (S.1)
+    counts[k, i] ~ Poisson(mean[k, i])                                       (S.2)
+
+where ``h_k`` is the brute-force transient of the hidden azimuths ``[phi_k + pi, pi]``
+(:func:`erti.render.render_spot_histograms`, erti-model.md section 3) and ``irf`` a Gaussian
+instrument response. The hidden light is rendered by brute force, not by the closed-form
+facet model, so that reconstructions of simulated data are not the model checked against
+itself. The visible-scene light and background are the same for every spot and cancel in
+the differences ``m_{k+1} - m_k``; they only add variance.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from erti import __version__
+from erti.constants import (
+    DEFAULT_SPOT_SPAN_RAD,
+    NATIVE_BIN_WIDTH_S,
+    NATIVE_NUM_BINS,
+    SPEED_OF_LIGHT_M_PER_S,
+)
+from erti.errors import ErtiError
+from erti.measurement import Measurement, Provenance, default_spot_angles_rad
+from erti.render import DEFAULT_PATCH_SIZE_M, gaussian_irf, render_spot_histograms
+from erti.scene import Scene
+
+__all__ = [
+    "Acquisition",
+    "builtin_scenes",
+    "expected_counts",
+    "load_scene",
+    "load_scene_file",
+    "resolve_first_bin_s",
+    "simulate",
+]
+
+#: Gain calibrated on staircase_30s.mat (docs/simulator.md): expected photon counts per
+#: unit transient (1/m^2) per second of dwell.
+CALIBRATED_GAIN = 4.82e5
+
+#: Visible-scene light (counts per bin per second) and background (counts per bin per
+#: second), calibrated so that a spot seeing no hidden scene collects the 2.86e4 counts/s
+#: of spot 0 in staircase_30s.mat (their split is nominal: only the sum is observable).
+CALIBRATED_VISIBLE_COUNTS_PER_BIN_PER_S = 8.15
+CALIBRATED_BACKGROUND_COUNTS_PER_BIN_PER_S = 1.0
+
+
+@dataclass(frozen=True)
+class Acquisition:
+    """How a simulated scene is measured: the spots, the time axis and the light levels.
+
+    Defaults follow the 2020 hardware and the calibration on ``staircase_30s.mat``.
+
+    Attributes
+    ----------
+    num_spots : int
+        Number of illumination spots, >= 2 (``num_spots - 1`` wedges).
+    spot_span_rad : float
+        Azimuthal span of the wedges (rad), in (0, pi]; spot angles from
+        :func:`erti.measurement.default_spot_angles_rad`.
+    bin_width_s : float
+        Histogram bin width (s), > 0.
+    num_bins : int
+        Number of histogram bins, >= 1.
+    first_bin_s : float or None
+        Leading edge of bin 0 (s); ``None``: chosen by :func:`resolve_first_bin_s` (0.0
+        unless the nearest surface would fall outside the window).
+    dwell_s : float
+        Acquisition time per spot (s), > 0.
+    irf_fwhm_s : float or None
+        FWHM of the Gaussian instrument response (s), > 0; ``None``: no blur.
+    gain : float
+        Expected counts per unit transient (1/m^2) per second of dwell, >= 0.
+    visible_counts_per_bin_per_s : float
+        Visible-scene light, the same in every bin of every spot (counts/bin/s), >= 0.
+    background_counts_per_bin_per_s : float
+        Ambient light and dark counts (counts/bin/s), >= 0.
+    """
+
+    num_spots: int = 45
+    spot_span_rad: float = DEFAULT_SPOT_SPAN_RAD
+    bin_width_s: float = NATIVE_BIN_WIDTH_S
+    num_bins: int = NATIVE_NUM_BINS
+    first_bin_s: float | None = None
+    dwell_s: float = 30.0
+    irf_fwhm_s: float | None = 1.0e-10
+    gain: float = CALIBRATED_GAIN
+    visible_counts_per_bin_per_s: float = CALIBRATED_VISIBLE_COUNTS_PER_BIN_PER_S
+    background_counts_per_bin_per_s: float = CALIBRATED_BACKGROUND_COUNTS_PER_BIN_PER_S
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, source: str = "acquisition") -> None:
+        """Raise :class:`ErtiError` naming the first impossible field (``acquisition.<key>``)."""
+
+        def bad(key: str, what: str) -> ErtiError:
+            return ErtiError(
+                f"{source}: acquisition.{key} must be {what}, got {getattr(self, key)!r}"
+            )
+
+        def number(key: str) -> float | None:
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise bad(key, "a finite number")
+            return float(v)
+
+        for key, low in (("num_spots", 2), ("num_bins", 1)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise bad(key, f"an integer >= {low}")
+        if not 0 < number("spot_span_rad") <= math.pi:
+            raise bad("spot_span_rad", "in (0, pi] rad")
+        for key in ("bin_width_s", "dwell_s"):
+            if not number(key) > 0:
+                raise bad(key, "> 0 (seconds)")
+        if self.first_bin_s is not None:
+            number("first_bin_s")
+        if self.irf_fwhm_s is not None and not number("irf_fwhm_s") > 0:
+            raise bad("irf_fwhm_s", "> 0 (seconds) or null")
+        for key in ("gain", "visible_counts_per_bin_per_s", "background_counts_per_bin_per_s"):
+            if not number(key) >= 0:
+                raise bad(key, ">= 0")
+
+    def to_dict(self) -> dict:
+        """Plain-data form (the ``acquisition`` mapping of a scene file)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Any, source: str = "acquisition") -> Acquisition:
+        """Build and validate from a mapping; every key is optional, unknown keys are errors.
+
+        Raises
+        ------
+        ErtiError
+            Naming the offending key, e.g. ``acquisition.num_spots``.
+        """
+        if d is None:
+            d = {}
+        if not isinstance(d, dict):
+            raise ErtiError(f"{source}: acquisition must be a mapping, got {type(d).__name__}")
+        allowed = [f.name for f in fields(cls)]
+        unknown = sorted(set(d) - set(allowed))
+        if unknown:
+            raise ErtiError(f"{source}: unknown key acquisition.{unknown[0]} (allowed: {allowed})")
+        obj = object.__new__(cls)  # validate with the file name before construction
+        for f in fields(cls):
+            object.__setattr__(obj, f.name, d.get(f.name, f.default))
+        obj.validate(source)
+        return cls(**d)
+
+
+# --- scene files ----------------------------------------------------------------------
+_SCENE_KEYS = {"name", "description", "walls", "cylinders", "ceiling", "acquisition"}
+
+
+def _parse_scene_dict(d: Any, source: str, default_name: str) -> tuple[Scene, Acquisition]:
+    if not isinstance(d, dict):
+        raise ErtiError(f"{source}: a scene file must hold a mapping, got {type(d).__name__}")
+    unknown = sorted(set(d) - _SCENE_KEYS)
+    if unknown:
+        raise ErtiError(f"{source}: unknown key {unknown[0]} (allowed: {sorted(_SCENE_KEYS)})")
+    description = d.get("description", "")
+    if not isinstance(description, str):
+        raise ErtiError(f"{source}: description must be a string")
+    scene_part = {k: v for k, v in d.items() if k not in ("acquisition", "description")}
+    scene_part.setdefault("name", default_name)
+    scene = Scene.from_dict(scene_part, source)
+    acquisition = Acquisition.from_dict(d.get("acquisition"), source)
+    return scene, acquisition
+
+
+def _parse_text(text: str, source: str, suffix: str) -> Any:
+    if suffix == ".json":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ErtiError(
+                f"{source}: malformed JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
+            ) from None
+    import yaml
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ErtiError(f"{source}: malformed YAML: {problem}{where}") from None
+
+
+def load_scene_file(path: str | Path) -> tuple[Scene, Acquisition]:
+    """Read a scene description (YAML or JSON) and its optional acquisition settings.
+
+    The schema (every key optional; unknown keys are errors)::
+
+        name: my_room
+        description: one line
+        walls:      [{p0: [x, y], p1: [x, y], height_m: h, albedo: a}, ...]
+        cylinders:  [{center: [x, y], radius_m: r, height_m: h, albedo: a}, ...]
+        ceiling:    {height_m: h, albedo: a}          # or null
+        acquisition: {num_spots: 45, dwell_s: 30, ...} # fields of Acquisition
+
+    Parameters
+    ----------
+    path : path-like
+        A ``.json`` file is read as JSON, anything else as YAML.
+
+    Returns
+    -------
+    scene : Scene
+        Named after ``name`` or, if absent, the file's stem.
+    acquisition : Acquisition
+
+    Raises
+    ------
+    ErtiError
+        Missing or malformed file, unknown keys, impossible values (naming the key).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ErtiError(f"{path}: no such scene file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ErtiError(f"{path}: cannot read scene file: {exc}") from None
+    data = _parse_text(text, str(path), path.suffix.lower())
+    return _parse_scene_dict(data, str(path), path.stem)
+
+
+def _builtin_files() -> dict[str, Any]:
+    folder = resources.files("erti.scenes")
+    return {
+        entry.name[: -len(".yaml")]: entry
+        for entry in folder.iterdir()
+        if entry.name.endswith(".yaml")
+    }
+
+
+def builtin_scenes() -> dict[str, str]:
+    """Names of the built-in scenes and their one-line descriptions, sorted by name."""
+    out = {}
+    for name, entry in sorted(_builtin_files().items()):
+        data = _parse_text(entry.read_text(encoding="utf-8"), f"built-in scene {name}", ".yaml")
+        out[name] = str(data.get("description", ""))
+    return out
+
+
+def load_scene(name_or_path: str | Path) -> tuple[Scene, Acquisition]:
+    """A built-in scene by name (``"staircase"``, ...) or a scene file by path.
+
+    Raises
+    ------
+    ErtiError
+        If it is neither an existing file nor a built-in name.
+    """
+    path = Path(name_or_path)
+    if path.is_file():
+        return load_scene_file(path)
+    files = _builtin_files()
+    name = str(name_or_path)
+    if name in files:
+        data = _parse_text(files[name].read_text(encoding="utf-8"), f"built-in {name}", ".yaml")
+        return _parse_scene_dict(data, f"built-in scene {name}", name)
+    if path.suffix.lower() in (".yaml", ".yml", ".json") or path.parent != Path("."):
+        raise ErtiError(f"{path}: no such scene file")
+    raise ErtiError(
+        f"{name}: not a scene file nor a built-in scene (built-in: {', '.join(sorted(files))})"
+    )
+
+
+# --- simulation -----------------------------------------------------------------------
+def _nearest_range_m(scene: Scene) -> float:
+    """Distance (m) from the origin to the nearest surface point of the scene."""
+    best = math.inf
+    for w in scene.walls:
+        p0, p1 = np.asarray(w.p0, float), np.asarray(w.p1, float)
+        e = p1 - p0
+        u = np.clip(-(p0 @ e) / (e @ e), 0.0, 1.0)
+        best = min(best, float(np.hypot(*(p0 + u * e))))
+    for c in scene.cylinders:
+        best = min(best, float(np.hypot(*c.center)) - c.radius_m)
+    if scene.ceiling is not None:
+        best = min(best, scene.ceiling.height_m)
+    return best
+
+
+def resolve_first_bin_s(scene: Scene, acquisition: Acquisition) -> float:
+    """The time of bin 0's leading edge (s) for a simulation.
+
+    ``acquisition.first_bin_s`` if set; otherwise 0.0 (bin 0 at the edge base's return),
+    unless the scene's nearest surface lies beyond the window, in which case the window
+    opens one tenth of its length before that surface's return (on a whole bin).
+    """
+    if acquisition.first_bin_s is not None:
+        return float(acquisition.first_bin_s)
+    window_s = acquisition.num_bins * acquisition.bin_width_s
+    near_s = 2.0 * _nearest_range_m(scene) / SPEED_OF_LIGHT_M_PER_S
+    if not math.isfinite(near_s) or near_s < window_s:
+        return 0.0
+    return math.floor((near_s - 0.1 * window_s) / acquisition.bin_width_s) * acquisition.bin_width_s
+
+
+def _irf(acquisition: Acquisition) -> np.ndarray | None:
+    if acquisition.irf_fwhm_s is None:
+        return None
+    return gaussian_irf(acquisition.irf_fwhm_s, acquisition.bin_width_s)
+
+
+def expected_counts(
+    scene: Scene, acquisition: Acquisition | None = None, *, patch_size_m: float | None = None
+) -> np.ndarray:
+    """Mean photon counts per spot and bin, eq. (S.1).
+
+    Parameters
+    ----------
+    scene : Scene
+    acquisition : Acquisition or None
+        ``None``: the defaults.
+    patch_size_m : float or None
+        Renderer patch size (m); ``None``: :data:`erti.render.DEFAULT_PATCH_SIZE_M`.
+
+    Returns
+    -------
+    ndarray of shape (num_spots, num_bins)
+        Expected counts over the dwell time.
+    """
+    acq = Acquisition() if acquisition is None else acquisition
+    angles = default_spot_angles_rad(acq.num_spots, acq.spot_span_rad)
+    hidden = render_spot_histograms(
+        scene,
+        angles,
+        resolve_first_bin_s(scene, acq),
+        acq.bin_width_s,
+        acq.num_bins,
+        patch_size_m=DEFAULT_PATCH_SIZE_M if patch_size_m is None else patch_size_m,
+        irf=_irf(acq),
+    )
+    flat = acq.visible_counts_per_bin_per_s + acq.background_counts_per_bin_per_s
+    # eq. (S.1); the IRF tail may ring to -1e-20: clip to a valid Poisson mean
+    return np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+
+
+def simulate(
+    scene: Scene,
+    acquisition: Acquisition | None = None,
+    *,
+    rng: np.random.Generator | int | None = None,
+    patch_size_m: float | None = None,
+) -> Measurement:
+    """Simulate an ERTI acquisition of a hidden scene: eqs. (S.1)-(S.2).
+
+    Parameters
+    ----------
+    scene : Scene
+        The hidden room (carried as ``truth`` in the result).
+    acquisition : Acquisition or None
+        ``None``: the calibrated 2020-like defaults (45 spots, 30 s dwell, 16 ps bins).
+    rng : Generator, int or None
+        Source of the Poisson noise; the same seed gives identical counts.
+    patch_size_m : float or None
+        Renderer patch size (m); ``None``: the renderer's default.
+
+    Returns
+    -------
+    Measurement
+        Counts of shape (num_spots, num_bins), spot angles from
+        :func:`erti.measurement.default_spot_angles_rad`, the Gaussian IRF, ``truth=scene``
+        and provenance format ``"simulated"``.
+    """
+    acq = Acquisition() if acquisition is None else acquisition
+    rng = np.random.default_rng(rng)
+    mean = expected_counts(scene, acq, patch_size_m=patch_size_m)
+    counts = rng.poisson(mean)  # eq. (S.2)
+    notes = "simulated by erti.simulate (brute-force renderer); acquisition: " + json.dumps(
+        acq.to_dict(), sort_keys=True
+    )
+    return Measurement(
+        counts=counts,
+        bin_width_s=acq.bin_width_s,
+        spot_angles_rad=default_spot_angles_rad(acq.num_spots, acq.spot_span_rad),
+        dwell_s=acq.dwell_s,
+        first_bin_s=resolve_first_bin_s(scene, acq),
+        irf=_irf(acq),
+        truth=scene,
+        provenance=Provenance(
+            source=scene.name or "simulated",
+            format="simulated",
+            reader_version=__version__,
+            notes=notes,
+        ),
+    )
