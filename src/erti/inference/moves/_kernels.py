@@ -1,0 +1,101 @@
+"""Numba helpers for the moves' proposal densities (sums over many facets)."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+from erti.inference.prior import _carry_orientation, _normal_logpdf
+
+__all__ = ["dilate_log_density", "erodable_count", "erodable_index"]
+
+
+@numba.njit(cache=True)
+def _has_adjacent(F, n, k, t, D):
+    L = n.shape[0]
+    for src in (k - 1, k + 1):
+        if src < 0 or src >= L:
+            continue
+        for j in range(n[src]):
+            if abs(F[src, j, 0] - t) <= D:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
+def erodable_count(F, n, D):
+    """Number of facets with a facet in an adjacent wedge within ``D`` cells."""
+    c = 0
+    for k in range(n.shape[0]):
+        for i in range(n[k]):
+            if _has_adjacent(F, n, k, F[k, i, 0], D):
+                c += 1
+    return c
+
+
+@numba.njit(cache=True)
+def erodable_index(F, n, D, r):
+    """The ``r``-th erodable facet (in wedge-major order) as ``(wedge, row)``."""
+    c = 0
+    for k in range(n.shape[0]):
+        for i in range(n[k]):
+            if _has_adjacent(F, n, k, F[k, i, 0], D):
+                if c == r:
+                    return k, i
+                c += 1
+    return -1, -1
+
+
+@numba.njit(cache=True)
+def dilate_log_density(F, n, kp, row, D, sd, bisectors, phi_max):
+    """Log probability density that a dilate move from ``(F, n)`` creates ``row`` in wedge ``kp``.
+
+    Sum over every possible parent ``p`` (a facet of wedge ``kp - 1`` or ``kp + 1`` within
+    ``D`` cells of the new range) of
+    ``(1/N) (1/sides(p)) (1/(2D+1)) prod_c N(row_c | parent mark_c, sd_c)``, with the
+    parent's orientation carried to wedge ``kp``'s bisector. ``-inf`` if no parent.
+    """
+    L = n.shape[0]
+    N = 0
+    for k in range(L):
+        N += n[k]
+    if N == 0:
+        return -math.inf
+    # log-sum-exp over the possible parents, two passes for numerical safety
+    best = -math.inf
+    for src in (kp - 1, kp + 1):
+        if src < 0 or src >= L:
+            continue
+        for j in range(n[src]):
+            if abs(F[src, j, 0] - row[0]) > D:
+                continue
+            lp = _parent_logp(F, n, src, j, kp, row, sd, bisectors, phi_max, L, D, N)
+            if lp > best:
+                best = lp
+    if best == -math.inf:
+        return -math.inf
+    total = 0.0
+    for src in (kp - 1, kp + 1):
+        if src < 0 or src >= L:
+            continue
+        for j in range(n[src]):
+            if abs(F[src, j, 0] - row[0]) > D:
+                continue
+            lp = _parent_logp(F, n, src, j, kp, row, sd, bisectors, phi_max, L, D, N)
+            total += math.exp(lp - best)
+    return best + math.log(total)
+
+
+@numba.njit(cache=True)
+def _parent_logp(F, n, src, j, kp, row, sd, bisectors, phi_max, L, D, N):
+    sides = 0
+    if src - 1 >= 0:
+        sides += 1
+    if src + 1 < L:
+        sides += 1
+    lp = _normal_logpdf(row[1], F[src, j, 1], sd[0])
+    lp += _normal_logpdf(row[2], F[src, j, 2], sd[1])
+    o_mean = _carry_orientation(F[src, j, 3], bisectors[src], bisectors[kp], phi_max)
+    lp += _normal_logpdf(row[3], o_mean, sd[2])
+    return lp - math.log(N * sides * (2 * D + 1))

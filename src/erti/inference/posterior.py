@@ -1,0 +1,323 @@
+"""The posterior of one resolution level: data, likelihood and prior together.
+
+The likelihood (erti-model.md section 2) treats the bins of every wedge's difference
+``y_k = m_{k+1} - m_k`` as independent given the scene:
+
+* ``"gaussian"`` (default): ``y_kt ~ N(gain * u_kt, m_{k+1,t} + m_{k,t})``, the Gaussian
+  approximation of the Skellam difference with the variance estimated from the counts;
+* ``"skellam"``: the exact Skellam law of a difference of two Poisson counts with means
+  ``mu_lower = m_k`` (the lower spot's count as estimate of its mean) and
+  ``mu_upper = mu_lower + gain * u_kt``:
+  ``log p = -(mu_u + mu_l) + (y/2) log(mu_u / mu_l) + log I_|y|(2 sqrt(mu_u mu_l))``,
+  evaluated with ``scipy.special.ive`` for stability.
+
+Bins outside the detector's gate (no counts in any spot) carry no information and get
+zero weight. ``u_kt`` is the forward model (:mod:`erti.forward`) of wedge ``k``'s facets
+and the ceiling, blurred by the instrument response.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from scipy import special
+
+from erti.forward import model_into, work_size
+from erti.inference.prior import PriorParams, full_log_prior, local_log_prior
+from erti.inference.state import State
+
+__all__ = ["LevelData", "Posterior"]
+
+
+class LevelData(NamedTuple):
+    """Everything the posterior of one resolution level needs to know about the data.
+
+    Attributes
+    ----------
+    y : ndarray of shape (L, T)
+        Differenced counts per wedge and analysis bin.
+    inv_var : ndarray of shape (L, T)
+        Inverse variances ``1 / (m_k + m_{k+1})``; zero outside the gate.
+    lower, upper : ndarray of shape (L, T), int64
+        ``m_k`` and ``m_{k+1}`` (for the exact Skellam likelihood).
+    wedge_edges_rad : ndarray of shape (L, 2)
+        Geometric azimuth bounds of each wedge.
+    wedge_index : ndarray of shape (L,), int
+        Index of each wedge in the fine (original) wedge numbering of its level.
+    model_half_angle_rad : ndarray of shape (L,)
+        Half-angle the forward model uses (geometric times ``width_factor``).
+    bisectors_rad : ndarray of shape (L,)
+    first_bin_s, bin_width_s : float
+        Analysis time axis.
+    irf : ndarray of shape (K,)
+        Instrument response at the analysis bin width (odd length, sum 1), or shape (0,).
+    gain : float
+        Data scale: expected counts per unit transient (albedos are relative to it).
+    min_range_m, range_step_m : float
+        Range grid: cell ``t`` is at ``min_range_m + t * range_step_m``.
+    num_cells : int
+        ``G``, the number of range cells.
+    log_candidates : ndarray of shape (L, G)
+        Log probabilities of the birth-range distribution of each wedge (each row
+        normalised).
+    """
+
+    y: np.ndarray
+    inv_var: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    wedge_edges_rad: np.ndarray
+    wedge_index: np.ndarray
+    model_half_angle_rad: np.ndarray
+    bisectors_rad: np.ndarray
+    first_bin_s: float
+    bin_width_s: float
+    irf: np.ndarray
+    gain: float
+    min_range_m: float
+    range_step_m: float
+    num_cells: int
+    log_candidates: np.ndarray
+
+    @property
+    def num_wedges(self) -> int:
+        """``L``."""
+        return int(self.y.shape[0])
+
+    @property
+    def num_bins(self) -> int:
+        """``T``."""
+        return int(self.y.shape[1])
+
+
+@numba.njit(cache=True)
+def to_physical(rows, nk, ceil_h, r0, step, phi_max, out):
+    """Transformed rows ``[t, a, h, o]`` to forward-model rows (``out``, shape (>= nk, 4)).
+
+    ``distance = r0 + t step``, ``height = min(exp(h), ceiling)`` (erti-model.md section 5:
+    heights capped at the ceiling), ``albedo = exp(a)``, ``phi = phi_max tanh(o)``.
+    """
+    for i in range(nk):
+        out[i, 0] = r0 + rows[i, 0] * step
+        h = math.exp(rows[i, 2])
+        if ceil_h > 0.0 and h > ceil_h:
+            h = ceil_h
+        out[i, 1] = h
+        out[i, 2] = math.exp(rows[i, 1])
+        out[i, 3] = phi_max * math.tanh(rows[i, 3])
+
+
+@numba.njit(cache=True)
+def _wedge_model(rows, nk, ceil_h, ceil_a, g, t0, bw, irf, r0, step, phi_max, phys, model, work):
+    to_physical(rows, nk, ceil_h, r0, step, phi_max, phys)
+    model_into(model, phys, nk, ceil_h, ceil_a, g, t0, bw, irf, work)
+
+
+@numba.njit(cache=True)
+def _wedge_gaussian(
+    rows, nk, ceil_h, ceil_a, g, t0, bw, irf, r0, step, phi_max, y, w, gain, phys, model, work
+):
+    _wedge_model(rows, nk, ceil_h, ceil_a, g, t0, bw, irf, r0, step, phi_max, phys, model, work)
+    acc = 0.0
+    for i in range(model.shape[0]):
+        d = y[i] - gain * model[i]
+        acc += d * d * w[i]
+    return -0.5 * acc
+
+
+def _gamma_logpdf(x: float, shape: float, scale: float) -> float:
+    if x <= 0:
+        return -math.inf
+    return (shape - 1) * math.log(x) - x / scale - math.lgamma(shape) - shape * math.log(scale)
+
+
+class Posterior:
+    """Log posterior of facet configurations and ceiling for one resolution level.
+
+    Parameters
+    ----------
+    data : LevelData
+    prior : PriorParams
+    orientation_max_rad : float
+    ceiling_prior : tuple of 4 floats
+        Gamma (shape, scale) of the ceiling height and of its albedo.
+    likelihood : {"gaussian", "skellam"}
+    use_likelihood : bool
+        ``False`` samples the prior (the prior-recovery test).
+    capacity : int
+        Maximum facets per wedge (never binding: set from the hard core).
+    """
+
+    def __init__(
+        self,
+        data: LevelData,
+        prior: PriorParams,
+        *,
+        ceiling_prior: tuple[float, float, float, float] = (4.0, 1.0, 2.0, 1.0),
+        likelihood: str = "gaussian",
+        use_likelihood: bool = True,
+        capacity: int = 16,
+    ) -> None:
+        self.data = data
+        self.prior = prior
+        self.ceiling_prior = ceiling_prior
+        self.likelihood = likelihood
+        self.use_likelihood = use_likelihood
+        self.capacity = int(capacity)
+        self._phys = np.zeros((self.capacity + 1, 4))
+        self._model = np.zeros(data.num_bins)
+        self._work = np.zeros(work_size(data.num_bins, self.capacity + 1))
+        if likelihood == "skellam":
+            mu_l = np.maximum(data.lower.astype(float), 0.5)
+            self._mu_lower = mu_l
+            self._gate = data.inv_var > 0
+
+    # --- likelihood -----------------------------------------------------------------
+    def wedge_model(
+        self, k: int, rows: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
+    ) -> np.ndarray:
+        """Expected differenced counts ``gain * u_k`` of wedge ``k`` (ndarray (T,), a copy)."""
+        d = self.data
+        rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
+        _wedge_model(
+            rows,
+            rows.shape[0],
+            ceiling_height_m,
+            ceiling_albedo,
+            d.model_half_angle_rad[k],
+            d.first_bin_s,
+            d.bin_width_s,
+            d.irf,
+            d.min_range_m,
+            d.range_step_m,
+            self.prior.orientation_max_rad,
+            self._phys,
+            self._model,
+            self._work,
+        )
+        return d.gain * self._model
+
+    def wedge_loglik(
+        self, k: int, rows: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
+    ) -> float:
+        """Log-likelihood of wedge ``k``'s data given its facet rows (m, 4) and the ceiling."""
+        if not self.use_likelihood:
+            return 0.0
+        d = self.data
+        if self.likelihood == "gaussian":
+            return float(
+                _wedge_gaussian(
+                    rows,
+                    rows.shape[0],
+                    ceiling_height_m,
+                    ceiling_albedo,
+                    d.model_half_angle_rad[k],
+                    d.first_bin_s,
+                    d.bin_width_s,
+                    d.irf,
+                    d.min_range_m,
+                    d.range_step_m,
+                    self.prior.orientation_max_rad,
+                    d.y[k],
+                    d.inv_var[k],
+                    d.gain,
+                    self._phys,
+                    self._model,
+                    self._work,
+                )
+            )
+        mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
+        return self._skellam(k, mean)
+
+    def _skellam(self, k: int, mean: np.ndarray) -> float:
+        gate = self._gate[k]
+        y = self.data.y[k][gate]
+        mu_l = self._mu_lower[k][gate]
+        mu_u = np.maximum(mu_l + mean[gate], 1e-3)
+        x = 2.0 * np.sqrt(mu_u * mu_l)
+        with np.errstate(divide="ignore"):
+            log_i = np.log(special.ive(np.abs(y), x)) + x
+        lp = -(mu_u + mu_l) + 0.5 * y * np.log(mu_u / mu_l) + log_i
+        return float(np.sum(lp))
+
+    # --- prior ----------------------------------------------------------------------
+    def ceiling_log_prior(self, height_m: float, albedo: float) -> float:
+        """Gamma log priors of the ceiling height and albedo."""
+        kh, sh, ka, sa = self.ceiling_prior
+        return _gamma_logpdf(height_m, kh, sh) + _gamma_logpdf(albedo, ka, sa)
+
+    def log_posterior(self, state: State) -> float:
+        """Unnormalised log posterior of a state (from its cached terms)."""
+        return (
+            float(np.sum(state.loglik))
+            + state.log_prior
+            + self.ceiling_log_prior(state.ceiling_height_m, state.ceiling_albedo)
+        )
+
+    # --- proposals --------------------------------------------------------------------
+    def evaluate_wedge(self, state: State, k: int, rows: np.ndarray) -> tuple[float, float]:
+        """Change of log prior and new log-likelihood if wedge ``k`` had facet ``rows``.
+
+        Returns
+        -------
+        d_log_prior : float
+            ``-inf`` if the proposal leaves the prior's support.
+        loglik_k : float
+        """
+        rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
+        if rows.shape[0] > self.capacity:
+            return -math.inf, 0.0
+        new = local_log_prior(state.F, state.n, k, rows, rows.shape[0], self.prior)
+        if new == -math.inf:
+            return -math.inf, 0.0
+        old = local_log_prior(state.F, state.n, k, state.F[k], int(state.n[k]), self.prior)
+        ll = self.wedge_loglik(k, rows, state.ceiling_height_m, state.ceiling_albedo)
+        return new - old, ll
+
+    def evaluate_ceiling(
+        self, state: State, height_m: float, albedo: float
+    ) -> tuple[float, np.ndarray]:
+        """Change of log prior and every wedge's new log-likelihood for a new ceiling."""
+        d_prior = self.ceiling_log_prior(height_m, albedo) - self.ceiling_log_prior(
+            state.ceiling_height_m, state.ceiling_albedo
+        )
+        if d_prior == -math.inf:
+            return d_prior, state.loglik
+        ll = np.array(
+            [
+                self.wedge_loglik(k, state.wedge_rows(k), height_m, albedo)
+                for k in range(self.data.num_wedges)
+            ]
+        )
+        return d_prior, ll
+
+    def make_state(
+        self, F: np.ndarray, n: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
+    ) -> State:
+        """A state with all cached terms computed from scratch."""
+        F = np.array(F, dtype=float)
+        n = np.array(n, dtype=np.int64)
+        ll = np.array(
+            [
+                self.wedge_loglik(k, F[k, : n[k]], ceiling_height_m, ceiling_albedo)
+                for k in range(self.data.num_wedges)
+            ]
+        )
+        return State(
+            F=F,
+            n=n,
+            ceiling_height_m=float(ceiling_height_m),
+            ceiling_albedo=float(ceiling_albedo),
+            loglik=ll,
+            log_prior=full_log_prior(F, n, self.prior),
+        )
+
+    def empty_state(self, ceiling_height_m: float, ceiling_albedo: float) -> State:
+        """A state with no facets."""
+        L = self.data.num_wedges
+        return self.make_state(
+            np.zeros((L, self.capacity, 4)), np.zeros(L, np.int64), ceiling_height_m, ceiling_albedo
+        )

@@ -1,0 +1,342 @@
+"""The prior: a marked spatial point process of facets over (wedge, range).
+
+Facets live on a grid: wedge ``k`` in ``0..L-1`` and range cell ``t`` in ``0..G-1``
+(range ``min_range_m + t * range_step_m``). Marks are transformed so that they are
+unbounded: ``a = log albedo``, ``h = log height_m``, ``o`` with
+``orientation_rad = orientation_max_rad * tanh(o)``.
+
+The log prior of a configuration ``x`` (erti-model.md section 4) is
+
+    log p(x) = n(x) log(beta)                                    Poisson reference
+               - eta * A(x) / |B|                                area interaction
+               + log 1[no two facets of a wedge closer than the hard core]
+               + sum_i log g(m_i | parents(i))                    marks
+
+* ``A(x)`` is the number of grid cells covered by the union of the facets' boxes,
+  each box spanning wedges ``k-1..k+1`` and cells ``t-w..t+w`` (clipped to the grid),
+  and ``|B| = 3 (2w + 1)`` one box's cell count: a lone facet costs ``eta``, a facet
+  whose box is covered by its neighbours' costs nothing (attraction).
+* ``beta = facets_per_wedge / G``: the reference intensity per grid cell, so that the
+  expected number of facets scales with the number of wedges.
+* Marks follow a Gaussian Markov chain along the wedges (a directed chain, so the
+  density is normalised for every configuration): the parents of facet ``i`` in wedge
+  ``k`` are the facets of wedge ``k-1`` within ``neighbour`` cells of its range; with
+  parents, each mark is Gaussian about their mean (std ``*_step_std``); without, about
+  the isolated-facet mean (std ``*_std``). For the orientation the parents'
+  orientations are first carried to wedge ``k``'s bisector (a straight wall's normal
+  keeps its absolute direction): ``phi' = phi_p + beta_{k-1} - beta_k``.
+
+Because the mark density integrates to one for every configuration, the distribution
+of the facet configuration itself is the point process above, and the mark marginals
+follow by ancestral sampling along the wedges (used by the prior-recovery test).
+
+All functions here are numba-compiled and take the configuration as a fixed-capacity
+array ``F`` of shape (L, K, 4) with rows ``[t, a, h, o]`` and counts ``n`` (L,).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+__all__ = ["PriorParams", "full_log_prior", "local_log_prior", "mark_parent_mean"]
+
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+class PriorParams(NamedTuple):
+    """Prior hyperparameters in grid units, as numba-friendly scalars and arrays.
+
+    Attributes
+    ----------
+    log_beta : float
+        Log reference intensity per (wedge, cell).
+    eta_per_cell : float
+        Area-interaction weight per covered cell, ``eta / |B|``.
+    box_half_cells : int
+        Box half extent ``w`` in cells.
+    hard_core_cells : int
+        Minimum separation of two facets in one wedge, in cells.
+    neighbour_cells : int
+        Parent window in cells.
+    mark_mean : ndarray of shape (3,)
+        Isolated-facet means of ``(a, h, o)``.
+    mark_std : ndarray of shape (3,)
+        Isolated-facet stds.
+    mark_step_std : ndarray of shape (3,)
+        Stds about the parents' mean.
+    orientation_max_rad : float
+    bisectors_rad : ndarray of shape (L,)
+        Wedge bisector azimuths.
+    num_cells : int
+        ``G``.
+    """
+
+    log_beta: float
+    eta_per_cell: float
+    box_half_cells: int
+    hard_core_cells: int
+    neighbour_cells: int
+    mark_mean: np.ndarray
+    mark_std: np.ndarray
+    mark_step_std: np.ndarray
+    orientation_max_rad: float
+    bisectors_rad: np.ndarray
+    num_cells: int
+
+
+@numba.njit(cache=True)
+def _row_cover(F, n, Fk, nk, k, row, w, G, lo, hi):
+    """Cells of ``row`` covered by the union of boxes of wedges ``row-1..row+1``.
+
+    Wedge ``k``'s facets are taken from ``Fk[:nk]`` instead of ``F[k]``.
+    ``lo``/``hi`` are scratch buffers.
+    """
+    L = n.shape[0]
+    m = 0
+    for src in range(row - 1, row + 2):
+        if src < 0 or src >= L:
+            continue
+        cnt = nk if src == k else n[src]
+        for i in range(cnt):
+            t = Fk[i, 0] if src == k else F[src, i, 0]
+            a = int(t) - w
+            b = int(t) + w
+            if a < 0:
+                a = 0
+            if b > G - 1:
+                b = G - 1
+            # insertion sort by lower end
+            j = m
+            while j > 0 and lo[j - 1] > a:
+                lo[j] = lo[j - 1]
+                hi[j] = hi[j - 1]
+                j -= 1
+            lo[j] = a
+            hi[j] = b
+            m += 1
+    total = 0
+    if m == 0:
+        return 0
+    cur_lo = lo[0]
+    cur_hi = hi[0]
+    for j in range(1, m):
+        if lo[j] > cur_hi + 1:
+            total += cur_hi - cur_lo + 1
+            cur_lo = lo[j]
+            cur_hi = hi[j]
+        elif hi[j] > cur_hi:
+            cur_hi = hi[j]
+    total += cur_hi - cur_lo + 1
+    return total
+
+
+@numba.njit(cache=True)
+def _carry_orientation(o_parent, from_bisector, to_bisector, phi_max):
+    """Transformed orientation of a parent, carried to another wedge's bisector."""
+    phi = phi_max * math.tanh(o_parent) + from_bisector - to_bisector
+    lim = 0.999 * phi_max
+    if phi > lim:
+        phi = lim
+    elif phi < -lim:
+        phi = -lim
+    x = phi / phi_max
+    return 0.5 * math.log((1.0 + x) / (1.0 - x))
+
+
+@numba.njit(cache=True)
+def mark_parent_mean(F, n, Fk, nk, k, wedge, t, nb, bisectors, phi_max, out):
+    """Mean marks of the parents of a facet at cell ``t`` in ``wedge``.
+
+    Parents are the facets of ``wedge - 1`` within ``nb`` cells (wedge ``k`` read from
+    ``Fk``). Writes ``(a, h, o)`` means into ``out`` and returns the parent count.
+    """
+    if wedge == 0:
+        return 0
+    src = wedge - 1
+    cnt = nk if src == k else n[src]
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    p = 0
+    for i in range(cnt):
+        if src == k:
+            tp = Fk[i, 0]
+            a = Fk[i, 1]
+            h = Fk[i, 2]
+            o = Fk[i, 3]
+        else:
+            tp = F[src, i, 0]
+            a = F[src, i, 1]
+            h = F[src, i, 2]
+            o = F[src, i, 3]
+        if abs(tp - t) <= nb:
+            s0 += a
+            s1 += h
+            s2 += _carry_orientation(o, bisectors[src], bisectors[wedge], phi_max)
+            p += 1
+    if p > 0:
+        out[0] = s0 / p
+        out[1] = s1 / p
+        out[2] = s2 / p
+    return p
+
+
+@numba.njit(cache=True)
+def _normal_logpdf(x, mu, sd):
+    z = (x - mu) / sd
+    return -0.5 * z * z - math.log(sd) - 0.9189385332046727
+
+
+@numba.njit(cache=True)
+def _wedge_mark_logp(F, n, Fk, nk, k, wedge, nb, mean0, sd0, sd_step, bisectors, phi_max, buf):
+    """Sum over facets of ``wedge`` of log g(marks | parents in wedge - 1)."""
+    cnt = nk if wedge == k else n[wedge]
+    total = 0.0
+    for i in range(cnt):
+        if wedge == k:
+            row = Fk[i]
+        else:
+            row = F[wedge, i]
+        p = mark_parent_mean(F, n, Fk, nk, k, wedge, row[0], nb, bisectors, phi_max, buf)
+        for c in range(3):
+            if p > 0:
+                total += _normal_logpdf(row[1 + c], buf[c], sd_step[c])
+            else:
+                total += _normal_logpdf(row[1 + c], mean0[c], sd0[c])
+    return total
+
+
+@numba.njit(cache=True)
+def _hard_core_ok(Fk, nk, hc):
+    for i in range(nk):
+        for j in range(i + 1, nk):
+            if abs(Fk[i, 0] - Fk[j, 0]) < hc:
+                return False
+    return True
+
+
+@numba.njit(cache=True)
+def _local(
+    F,
+    n,
+    Fk,
+    nk,
+    k,
+    log_beta,
+    eta_cell,
+    w,
+    hc,
+    nb,
+    mean0,
+    sd0,
+    sd_step,
+    bisectors,
+    phi_max,
+    G,
+    lo,
+    hi,
+    buf,
+):
+    if not _hard_core_ok(Fk, nk, hc):
+        return -np.inf
+    for i in range(nk):
+        if Fk[i, 0] < 0 or Fk[i, 0] > G - 1:
+            return -np.inf
+    L = n.shape[0]
+    total = nk * log_beta
+    for row in range(k - 1, k + 2):
+        if 0 <= row < L:
+            total -= eta_cell * _row_cover(F, n, Fk, nk, k, row, w, G, lo, hi)
+    total += _wedge_mark_logp(F, n, Fk, nk, k, k, nb, mean0, sd0, sd_step, bisectors, phi_max, buf)
+    if k + 1 < L:
+        total += _wedge_mark_logp(
+            F, n, Fk, nk, k, k + 1, nb, mean0, sd0, sd_step, bisectors, phi_max, buf
+        )
+    return total
+
+
+def _scratch(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    cap = 3 * F.shape[1] + 3
+    return np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(3)
+
+
+def local_log_prior(
+    F: np.ndarray, n: np.ndarray, k: int, Fk: np.ndarray, nk: int, p: PriorParams
+) -> float:
+    """The terms of the log prior that involve wedge ``k``'s facets.
+
+    With wedge ``k``'s facets taken from ``Fk[:nk]``: ``nk log beta``, the area terms of
+    rows ``k-1..k+1``, the hard core of wedge ``k``, and the mark terms of wedges ``k``
+    and ``k+1``. The difference of this quantity between two configurations that
+    differ only in wedge ``k`` equals the difference of :func:`full_log_prior`.
+    """
+    lo, hi, buf = _scratch(F)
+    return _local(
+        F,
+        n,
+        Fk,
+        nk,
+        k,
+        p.log_beta,
+        p.eta_per_cell,
+        p.box_half_cells,
+        p.hard_core_cells,
+        p.neighbour_cells,
+        p.mark_mean,
+        p.mark_std,
+        p.mark_step_std,
+        p.bisectors_rad,
+        p.orientation_max_rad,
+        p.num_cells,
+        lo,
+        hi,
+        buf,
+    )
+
+
+@numba.njit(cache=True)
+def _full(
+    F, n, log_beta, eta_cell, w, hc, nb, mean0, sd0, sd_step, bisectors, phi_max, G, lo, hi, buf
+):
+    L = n.shape[0]
+    total = 0.0
+    dummy = F[0]
+    for k in range(L):
+        if not _hard_core_ok(F[k], n[k], hc):
+            return -np.inf
+        for i in range(n[k]):
+            if F[k, i, 0] < 0 or F[k, i, 0] > G - 1:
+                return -np.inf
+        total += n[k] * log_beta
+        total -= eta_cell * _row_cover(F, n, dummy, 0, -10, k, w, G, lo, hi)
+        total += _wedge_mark_logp(
+            F, n, dummy, 0, -10, k, nb, mean0, sd0, sd_step, bisectors, phi_max, buf
+        )
+    return total
+
+
+def full_log_prior(F: np.ndarray, n: np.ndarray, p: PriorParams) -> float:
+    """The whole configuration's log prior (up to the normalising constant)."""
+    lo, hi, buf = _scratch(F)
+    return _full(
+        F,
+        n,
+        p.log_beta,
+        p.eta_per_cell,
+        p.box_half_cells,
+        p.hard_core_cells,
+        p.neighbour_cells,
+        p.mark_mean,
+        p.mark_std,
+        p.mark_step_std,
+        p.bisectors_rad,
+        p.orientation_max_rad,
+        p.num_cells,
+        lo,
+        hi,
+        buf,
+    )

@@ -1,0 +1,143 @@
+"""The reversible-jump Metropolis-Hastings sampler.
+
+It draws a move from a weighted list, asks it for a proposal, and alone accepts or
+rejects with probability ``min(1, exp(d log posterior + log ratio))`` (Green 1995). Only
+the changed wedge's forward model and likelihood are recomputed per move; a ceiling
+move recomputes every wedge.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from erti.inference.moves.base import Move
+from erti.inference.posterior import Posterior
+from erti.inference.state import State
+
+__all__ = ["ChainResult", "run_chain"]
+
+
+@dataclass
+class ChainResult:
+    """What one chain at one resolution level produced.
+
+    Attributes
+    ----------
+    final : State
+        The state after the last move.
+    map_state : State
+        The highest-posterior state visited after burn-in.
+    map_log_posterior : float
+    trace_log_posterior : ndarray of shape (num_records,)
+        Log posterior at each recorded sample (after burn-in).
+    trace_num_facets : ndarray of shape (num_records,)
+    trace_ceiling : ndarray of shape (num_records, 2)
+        Ceiling height (m) and albedo at each record.
+    samples : list of tuple
+        ``(wedge_indices (m,), rows (m, 4))`` per record: the facets of each sample.
+    acceptance : dict
+        ``{kind: [accepted, proposed]}`` per proposal kind.
+    """
+
+    final: State
+    map_state: State
+    map_log_posterior: float
+    trace_log_posterior: np.ndarray
+    trace_num_facets: np.ndarray
+    trace_ceiling: np.ndarray
+    samples: list = field(default_factory=list)
+    acceptance: dict = field(default_factory=dict)
+
+
+def run_chain(
+    posterior: Posterior,
+    state: State,
+    moves: Sequence[Move],
+    weights: Sequence[float],
+    num_moves: int,
+    rng: np.random.Generator,
+    *,
+    burn_in: int = 0,
+    thin: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> ChainResult:
+    """Run ``num_moves`` reversible-jump moves from ``state``.
+
+    Parameters
+    ----------
+    posterior : Posterior
+    state : State
+        Starting point (its cached terms must be consistent with ``posterior``).
+    moves, weights : sequences of equal length
+        The move kernels and their relative frequencies.
+    num_moves : int
+    rng : numpy.random.Generator
+    burn_in : int
+        Moves before recording starts (and before the MAP is tracked).
+    thin : int
+        Record one sample every ``thin`` moves after burn-in.
+    progress : callable, optional
+        Called with the number of moves done, every 1000 moves.
+
+    Returns
+    -------
+    ChainResult
+    """
+    w = np.asarray(weights, dtype=float)
+    cum = np.cumsum(w / w.sum())
+    cum[-1] = 1.0
+    lp = posterior.log_posterior(state)
+    map_state, map_lp = state, -math.inf
+    acceptance: dict[str, list[int]] = {}
+    tr_lp, tr_n, tr_c, samples = [], [], [], []
+    for it in range(num_moves):
+        move = moves[int(np.searchsorted(cum, rng.random(), side="right"))]
+        prop = move.propose(state, rng)
+        if prop is not None:
+            stats = acceptance.setdefault(prop.kind, [0, 0])
+            stats[1] += 1
+            if prop.wedge >= 0:
+                d_prior, ll = posterior.evaluate_wedge(state, prop.wedge, prop.rows)
+                if d_prior > -math.inf:
+                    d = d_prior + ll - state.loglik[prop.wedge]
+                    if math.log(rng.random() + 1e-300) < d + prop.log_ratio:
+                        state = state.with_wedge(prop.wedge, prop.rows, ll, d_prior)
+                        lp += d
+                        stats[0] += 1
+            else:
+                h, a = prop.ceiling
+                d_prior, ll_all = posterior.evaluate_ceiling(state, h, a)
+                if d_prior > -math.inf:
+                    d = d_prior + float(np.sum(ll_all) - np.sum(state.loglik))
+                    if math.log(rng.random() + 1e-300) < d + prop.log_ratio:
+                        state = state.with_ceiling(h, a, ll_all)
+                        lp += d
+                        stats[0] += 1
+        if it >= burn_in:
+            if lp > map_lp:
+                map_state, map_lp = state, lp
+            if (it - burn_in) % thin == 0:
+                tr_lp.append(lp)
+                tr_n.append(state.num_facets)
+                tr_c.append((state.ceiling_height_m, state.ceiling_albedo))
+                idx = np.repeat(np.arange(state.n.shape[0]), state.n)
+                rows = np.concatenate([state.wedge_rows(k) for k in range(state.n.shape[0])])
+                samples.append((idx, rows))
+        if progress is not None and (it + 1) % 1000 == 0:
+            progress(it + 1)
+    if map_lp == -math.inf:
+        map_state, map_lp = state, lp
+    return ChainResult(
+        final=state,
+        map_state=map_state,
+        map_log_posterior=map_lp,
+        trace_log_posterior=np.asarray(tr_lp),
+        trace_num_facets=np.asarray(tr_n),
+        trace_ceiling=np.asarray(tr_c).reshape(-1, 2),
+        samples=samples,
+        acceptance=acceptance,
+    )

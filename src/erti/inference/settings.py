@@ -1,0 +1,323 @@
+"""Hyperparameters and sampler settings of the reconstruction, in one frozen object.
+
+Every field has a documented default; a YAML or TOML file (``erti reconstruct --config``)
+may override any of them, and an unknown key is an error. Lengths are in metres, angles
+in radians, times in seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from erti.errors import ErtiError
+
+__all__ = ["ReconstructionSettings", "load_settings"]
+
+
+@dataclass(frozen=True)
+class ReconstructionSettings:
+    """All hyperparameters of erti's reconstruction (erti-model.md sections 4 and 5).
+
+    Sampler
+    -------
+    iterations : int
+        Moves per wedge per resolution level (the 2020 reference: 3000); each level runs
+        ``iterations * num_wedges`` moves and discards the first ``burn_in_fraction``.
+    burn_in_fraction : float
+        Fraction of each level's moves discarded as burn-in (reference: 0.5).
+    chains : int
+        Independent chains (independent ``SeedSequence`` streams), run in parallel.
+    levels : int
+        Resolution levels: 2 = coarse (adjacent spot pairs summed) then fine; 1 = fine only.
+    move_weights : dict
+        Relative frequency of each move class: ``birth_death``, ``dilate_erode``,
+        ``shift``, ``mark``, ``ceiling``.
+    thin : int
+        Keep one posterior sample every ``thin * num_wedges`` moves after burn-in.
+
+    Data and model
+    --------------
+    time_rebin : int
+        Histogram bins summed into one analysis bin (reference: 4, 16 ps -> 64 ps).
+    range_step_m : float or None
+        Grid step of facet ranges (m); ``None`` = the native bin's range step
+        ``c * bin_width / 2`` before time rebinning (2.4 mm for 16 ps), finer than the
+        analysis bins, so that the 16 ps resolution is used.
+    min_range_m, max_range_m : float or None
+        Facet ranges considered; ``None`` = from the detector's gate (first and last
+        bins with counts).
+    width_factor : float
+        Model wedge width over the geometric one (1 = geometric; the 2020 code used 2).
+    irf_fwhm_s : float or None
+        Gaussian instrument response FWHM (s) when the measurement carries none;
+        0 disables the convolution.
+    likelihood : str
+        ``"gaussian"`` (Skellam differences approximated by N(u, m_k + m_{k+1})) or
+        ``"skellam"`` (exact).
+    drop_corrupted_first_wedge : bool
+        Detect a first difference corrupted by the wall edge and leave it out.
+
+    Prior (marked point process, erti-model.md section 4)
+    ------------------------------------------------------
+    facets_per_wedge : float
+        Poisson reference intensity, as expected facets per wedge; the total reference
+        intensity scales with the number of wedges.
+    area_interaction : float
+        ``eta``: log prior ``-= eta * (covered area) / (one box's area)``; attractive.
+    box_half_range_m : float
+        Half extent in range of each facet's interaction box (reference: 41 x 9.6 mm);
+        the box spans +-1 wedge.
+    hard_core_m : float
+        Minimum range separation of two facets in one wedge (reference: 0.4 m).
+    neighbour_range_m : float
+        Facets in adjacent wedges within this range difference are neighbours (marks
+        prior and dilate/erode).
+    log_albedo_mean, log_albedo_std : float
+        Prior of an isolated facet's log albedo (albedo relative to the data scale).
+    log_albedo_step_std : float
+        Std of log albedo about the mean of its neighbours in the previous wedge.
+    log_height_mean, log_height_std, log_height_step_std : float
+        The same for log height (m).
+    orientation_max_rad : float
+        Orientations are ``orientation_max_rad * tanh(o)`` (signed).
+    orientation_std, orientation_step_std : float
+        Prior std of ``o`` for an isolated facet and about its neighbours' mean
+        (after accounting for the change of wedge bisector).
+    ceiling_height_shape, ceiling_height_scale_m : float
+        Gamma prior on the ceiling height (m).
+    ceiling_albedo_shape, ceiling_albedo_scale : float
+        Gamma prior on the ceiling albedo (relative to the data scale).
+
+    Proposals
+    ---------
+    shift_std_m : float
+        Std of a shift move's range step (m).
+    dilate_offset_m : float
+        Half width of the uniform range offset of a dilate move from its parent (m).
+    mark_step_std : float
+        Random-walk std of a mark move in transformed units (log albedo, log height, o).
+    ceiling_step_std : float
+        Random-walk std of log ceiling height and log albedo.
+    candidate_floor : float
+        Weight of the uniform part of the birth-range distribution (the rest follows
+        the matched filter), keeping every range reachable.
+
+    Post-processing (erti-model.md section 5)
+    -----------------------------------------
+    min_height_m : float
+        Facets shorter than this are removed.
+    min_delta_loglik : float
+        Facets whose removal lowers the log-likelihood by less than this are removed.
+    match_radius_m : float
+        A posterior sample's facet in the same wedge within this range of a MAP facet
+        counts as the same facet (existence probability, posterior std).
+    """
+
+    iterations: int = 3000
+    burn_in_fraction: float = 0.5
+    chains: int = 2
+    levels: int = 2
+    move_weights: dict = dataclasses.field(
+        default_factory=lambda: {
+            "birth_death": 0.2,
+            "dilate_erode": 0.15,
+            "shift": 0.25,
+            "mark": 0.38,
+            "ceiling": 0.02,
+        }
+    )
+    thin: int = 2
+
+    time_rebin: int = 4
+    range_step_m: float | None = None
+    min_range_m: float | None = None
+    max_range_m: float | None = None
+    width_factor: float = 1.0
+    irf_fwhm_s: float | None = 1.0e-10
+    likelihood: str = "gaussian"
+    drop_corrupted_first_wedge: bool = True
+
+    facets_per_wedge: float = 1.0
+    area_interaction: float = 2.0
+    box_half_range_m: float = 0.4
+    hard_core_m: float = 0.4
+    neighbour_range_m: float = 0.4
+    log_albedo_mean: float = 0.0
+    log_albedo_std: float = 1.5
+    log_albedo_step_std: float = 0.5
+    log_height_mean: float = 0.0
+    log_height_std: float = 1.0
+    log_height_step_std: float = 0.3
+    orientation_max_rad: float = math.pi / 3
+    orientation_std: float = 1.0
+    orientation_step_std: float = 0.5
+    ceiling_height_shape: float = 4.0
+    ceiling_height_scale_m: float = 1.0
+    ceiling_albedo_shape: float = 2.0
+    ceiling_albedo_scale: float = 1.0
+
+    shift_std_m: float = 0.02
+    dilate_offset_m: float = 0.15
+    mark_step_std: float = 0.15
+    ceiling_step_std: float = 0.02
+    candidate_floor: float = 0.05
+
+    min_height_m: float = 0.1
+    min_delta_loglik: float = 5.0
+    match_radius_m: float = 0.2
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, source: str = "settings") -> None:
+        """Raise :class:`ErtiError` naming the first impossible value."""
+
+        def need(ok: bool, key: str, what: str) -> None:
+            if not ok:
+                raise ErtiError(f"{source}: {key} must be {what}, got {getattr(self, key)!r}")
+
+        need(
+            isinstance(self.iterations, int) and self.iterations >= 2,
+            "iterations",
+            "an integer >= 2",
+        )
+        need(0 <= self.burn_in_fraction < 1, "burn_in_fraction", "in [0, 1)")
+        need(isinstance(self.chains, int) and self.chains >= 1, "chains", "an integer >= 1")
+        need(self.levels in (1, 2), "levels", "1 or 2")
+        need(isinstance(self.thin, int) and self.thin >= 1, "thin", "an integer >= 1")
+        need(
+            isinstance(self.time_rebin, int) and self.time_rebin >= 1,
+            "time_rebin",
+            "an integer >= 1",
+        )
+        need(self.range_step_m is None or self.range_step_m > 0, "range_step_m", "> 0 or null")
+        need(self.width_factor > 0, "width_factor", "> 0")
+        need(self.irf_fwhm_s is None or self.irf_fwhm_s >= 0, "irf_fwhm_s", ">= 0 or null")
+        need(self.likelihood in ("gaussian", "skellam"), "likelihood", "'gaussian' or 'skellam'")
+        for key in (
+            "facets_per_wedge",
+            "box_half_range_m",
+            "hard_core_m",
+            "neighbour_range_m",
+            "log_albedo_std",
+            "log_albedo_step_std",
+            "log_height_std",
+            "log_height_step_std",
+            "orientation_std",
+            "orientation_step_std",
+            "ceiling_height_shape",
+            "ceiling_height_scale_m",
+            "ceiling_albedo_shape",
+            "ceiling_albedo_scale",
+            "shift_std_m",
+            "dilate_offset_m",
+            "mark_step_std",
+            "ceiling_step_std",
+            "match_radius_m",
+        ):
+            value = getattr(self, key)
+            need(
+                isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
+                key,
+                "a positive number",
+            )
+        need(self.area_interaction >= 0, "area_interaction", ">= 0")
+        need(0 < self.orientation_max_rad < math.pi / 2, "orientation_max_rad", "in (0, pi/2)")
+        need(0 < self.candidate_floor <= 1, "candidate_floor", "in (0, 1]")
+        need(self.min_height_m >= 0, "min_height_m", ">= 0")
+        if not isinstance(self.move_weights, dict):
+            raise ErtiError(f"{source}: move_weights must be a mapping")
+        allowed = {"birth_death", "dilate_erode", "shift", "mark", "ceiling"}
+        for key, value in self.move_weights.items():
+            if key not in allowed:
+                raise ErtiError(
+                    f"{source}: unknown key move_weights.{key} (allowed: {sorted(allowed)})"
+                )
+            if not isinstance(value, (int, float)) or not value >= 0:
+                raise ErtiError(f"{source}: move_weights.{key} must be >= 0, got {value!r}")
+        if sum(self.move_weights.values()) <= 0:
+            raise ErtiError(f"{source}: move_weights must not all be zero")
+
+    def replace(self, **changes: Any) -> ReconstructionSettings:
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_mapping(cls, d: Any, source: str = "settings") -> ReconstructionSettings:
+        """Settings from a plain mapping; unknown keys and wrong types are errors."""
+        if d is None:
+            d = {}
+        if not isinstance(d, dict):
+            raise ErtiError(f"{source}: settings must be a mapping of key: value")
+        known = {f.name: f for f in fields(cls)}
+        kwargs: dict[str, Any] = {}
+        defaults = cls()
+        for key, value in d.items():
+            if key not in known:
+                raise ErtiError(f"{source}: unknown setting {key!r}")
+            default = getattr(defaults, key)
+            if key == "move_weights":
+                if not isinstance(value, dict):
+                    raise ErtiError(f"{source}: move_weights must be a mapping")
+                merged = dict(default)
+                merged.update(value)
+                value = merged
+            elif isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise ErtiError(f"{source}: {key} must be true or false, got {value!r}")
+            elif isinstance(default, int) and not isinstance(default, bool):
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise ErtiError(f"{source}: {key} must be an integer, got {value!r}")
+            elif isinstance(default, float) or (default is None and key != "likelihood"):
+                if value is not None and (
+                    isinstance(value, bool) or not isinstance(value, (int, float))
+                ):
+                    raise ErtiError(f"{source}: {key} must be a number, got {value!r}")
+                if value is not None:
+                    value = float(value)
+            elif isinstance(default, str) and not isinstance(value, str):
+                raise ErtiError(f"{source}: {key} must be a string, got {value!r}")
+            kwargs[key] = value
+        settings = dataclasses.replace(defaults, **kwargs) if kwargs else defaults
+        settings.validate(source)
+        return settings
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (JSON/YAML-ready)."""
+        return dataclasses.asdict(self)
+
+
+def load_settings(path: str | os.PathLike) -> ReconstructionSettings:
+    """Read settings from a YAML (``.yaml``/``.yml``) or TOML (``.toml``) file.
+
+    Raises
+    ------
+    ErtiError
+        Missing file, malformed file, unknown key or impossible value.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ErtiError(f"{path}: no such config file")
+    text = path.read_text(encoding="utf-8", errors="replace")
+    if path.suffix.lower() == ".toml":
+        try:
+            d = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ErtiError(f"{path}: malformed TOML ({exc})") from None
+    elif path.suffix.lower() in (".yaml", ".yml", ".json"):
+        import yaml
+
+        try:
+            d = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            first = str(exc).splitlines()[0] if str(exc) else "parse error"
+            raise ErtiError(f"{path}: malformed YAML ({first})") from None
+    else:
+        raise ErtiError(f"{path}: config must be .yaml, .yml, .json or .toml")
+    return ReconstructionSettings.from_mapping(d, source=str(path))

@@ -1,0 +1,133 @@
+"""Prior recovery: with the likelihood off, the sampler must reproduce the prior.
+
+This checks every move's proposal ratio and Jacobian at once: the configuration
+distribution is compared with the exact one from enumerating all 36^3 configurations of
+a 3-wedge x 10-cell grid, the marks with direct ancestral simulation of the Gaussian
+Markov chain, the ceiling with its Gamma prior. Monte Carlo errors are estimated by
+batch means. A negative control (a birth move whose ratio is off by log 1.5) must fail
+the same test.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+from tiny_model import (
+    CEILING_PRIOR,
+    ancestral_marks,
+    default_moves,
+    exact_configurations,
+    tiny_posterior,
+)
+
+from erti.inference.moves import BirthDeath
+from erti.inference.sampler import run_chain
+
+NUM_MOVES = 240_000
+THIN = 20
+Z_LIMIT = 4.5
+
+
+def _batch_z(samples: np.ndarray, expected: float, batches: int = 40) -> float:
+    """z-score of the sample mean against ``expected``, with a batch-means error."""
+    x = np.asarray(samples, float)
+    x = x[: len(x) // batches * batches].reshape(batches, -1).mean(axis=1)
+    se = x.std(ddof=1) / math.sqrt(batches)
+    return abs(x.mean() - expected) / max(se, 1e-12)
+
+
+def _reference():
+    configs, p = exact_configurations()
+    counts = np.array([sum(len(c) for c in combo) for combo in configs])
+    occupied0 = np.array([len(combo[0]) > 0 for combo in configs])
+    rng = np.random.default_rng(12345)
+    draws = rng.choice(len(configs), size=60_000, p=p)
+    marks = [m for i in draws for wedge in ancestral_marks(configs[i], rng) for m in wedge]
+    marks = np.array(marks)
+    return {
+        "mean_n": float(p @ counts),
+        "p_n": np.array([p[counts == m].sum() for m in range(counts.max() + 1)]),
+        "p_occupied0": float(p @ occupied0),
+        "marks": marks,
+    }
+
+
+def _run(moves, weights, seed=7):
+    post = tiny_posterior()
+    state = post.empty_state(3.0, 2.0)
+    return run_chain(
+        post, state, moves, weights, NUM_MOVES, np.random.default_rng(seed), burn_in=2000, thin=THIN
+    )
+
+
+def _z_scores(res, ref) -> dict[str, float]:
+    pooled = np.concatenate([rows for _, rows in res.samples])
+    wedge0 = np.array([np.any(idx == 0) for idx, _ in res.samples], float)
+    # per-sample mean of each mark (NaN-free: use samples with at least one facet)
+    z = {
+        "num_facets": _batch_z(res.trace_num_facets, ref["mean_n"]),
+        "wedge0_occupied": _batch_z(wedge0, ref["p_occupied0"]),
+        "ceiling_height": _batch_z(res.trace_ceiling[:, 0], CEILING_PRIOR[0] * CEILING_PRIOR[1]),
+        "ceiling_albedo": _batch_z(res.trace_ceiling[:, 1], CEILING_PRIOR[2] * CEILING_PRIOR[3]),
+    }
+    for c, name in enumerate(("log_albedo", "log_height", "orientation"), start=1):
+        ref_m = ref["marks"][:, c - 1]
+        z[f"{name}_mean"] = _batch_z(pooled[:, c], ref_m.mean())
+        z[f"{name}_var"] = _batch_z((pooled[:, c] - ref_m.mean()) ** 2, ref_m.var())
+    return z
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return _reference()
+
+
+@pytest.mark.slow
+def test_sampler_recovers_the_prior(reference):
+    post = tiny_posterior()
+    moves, weights = default_moves(post)
+    res = _run(moves, weights)
+    z = _z_scores(res, reference)
+    bad = {k: round(v, 2) for k, v in z.items() if v > Z_LIMIT}
+    assert not bad, f"prior not recovered: {bad} (all z: {z})"
+    # the full distribution of the number of facets: chi-square on thinned samples
+    n = res.trace_num_facets[::10]
+    p = reference["p_n"]
+    observed = np.bincount(n, minlength=len(p))[: len(p)]
+    keep = p * len(n) > 5
+    chi2 = stats.chisquare(observed[keep], p[keep] / p[keep].sum() * observed[keep].sum())
+    assert chi2.pvalue > 1e-4, (observed, p * len(n))
+    # the marks' full marginal: two-sample KS against ancestral simulation (thinned)
+    pooled = np.concatenate([rows for _, rows in res.samples[::10]])
+    for c in (1, 2, 3):
+        ks = stats.ks_2samp(pooled[:, c], reference["marks"][:, c - 1])
+        assert ks.pvalue > 1e-4, (c, ks)
+    # a ceiling move's Jacobian: the height's whole marginal against its Gamma prior
+    ks = stats.kstest(
+        res.trace_ceiling[::10, 0], "gamma", args=(CEILING_PRIOR[0], 0, CEILING_PRIOR[1])
+    )
+    assert ks.pvalue > 1e-4, ks
+
+
+class _WrongBirth(BirthDeath):
+    """A birth/death move whose ratio is off by log(1.5): detailed balance broken."""
+
+    def propose(self, state, rng):
+        prop = super().propose(state, rng)
+        if prop is None:
+            return None
+        bias = math.log(1.5) if prop.kind == "birth" else -math.log(1.5)
+        return prop._replace(log_ratio=prop.log_ratio + bias)
+
+
+@pytest.mark.slow
+def test_negative_control_wrong_ratio_fails(reference):
+    post = tiny_posterior()
+    moves, weights = default_moves(post)
+    moves[0] = _WrongBirth(post)
+    res = _run(moves, weights)
+    z = _z_scores(res, reference)
+    assert z["num_facets"] > Z_LIMIT, z

@@ -1,0 +1,141 @@
+"""A tiny posterior (3 wedges x 10 range cells) whose prior can be enumerated exactly."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from erti.inference.moves import BirthDeath, CeilingMove, DilateErode, Mark, Shift
+from erti.inference.posterior import LevelData, Posterior
+from erti.inference.prior import PriorParams
+
+L, G = 3, 10
+HARD_CORE, BOX_HALF, NEIGHBOUR, DILATE = 4, 1, 2, 2
+LOG_BETA = math.log(0.3)
+ETA_PER_CELL = 1.0 / (3 * (2 * BOX_HALF + 1))
+MEAN0 = np.array([0.2, 0.5, 0.0])
+SD0 = np.array([1.0, 0.7, 0.8])
+SD_STEP = np.array([0.3, 0.2, 0.25])
+PHI_MAX = math.pi / 3
+BISECTORS = np.array([2.6, 2.45, 2.3])
+CEILING_PRIOR = (4.0, 0.8, 2.0, 1.5)
+
+
+def tiny_posterior() -> Posterior:
+    prior = PriorParams(
+        LOG_BETA,
+        ETA_PER_CELL,
+        BOX_HALF,
+        HARD_CORE,
+        NEIGHBOUR,
+        MEAN0,
+        SD0,
+        SD_STEP,
+        PHI_MAX,
+        BISECTORS,
+        G,
+    )
+    T = 8
+    z = np.zeros((L, T))
+    edges = np.stack([BISECTORS - 0.07, BISECTORS + 0.07], axis=1)
+    data = LevelData(
+        z,
+        z,
+        z.astype(np.int64),
+        z.astype(np.int64),
+        edges,
+        np.arange(L),
+        np.full(L, 0.07),
+        BISECTORS,
+        0.0,
+        6.4e-11,
+        np.zeros(0),
+        1.0,
+        1.0,
+        0.1,
+        G,
+        np.full((L, G), -math.log(G)),
+    )
+    return Posterior(data, prior, ceiling_prior=CEILING_PRIOR, use_likelihood=False, capacity=4)
+
+
+def default_moves(post: Posterior):
+    return (
+        [
+            BirthDeath(post),
+            DilateErode(post, DILATE),
+            Shift(post, 1.5),
+            Mark(0.6, 0.2),
+            CeilingMove(0.3),
+        ],
+        [0.25, 0.2, 0.2, 0.3, 0.05],
+    )
+
+
+def wedge_subsets() -> list[tuple[int, ...]]:
+    """Every set of cells of one wedge that respects the hard core."""
+    out = []
+    for m in range(0, 4):
+        for c in itertools.combinations(range(G), m):
+            if all(b - a >= HARD_CORE for a, b in itertools.pairwise(c)):
+                out.append(c)
+    return out
+
+
+def exact_configurations() -> tuple[list, np.ndarray]:
+    """All configurations and their exact prior probabilities (enumeration).
+
+    Written independently of erti.inference.prior: p(x) ~ beta^n exp(-eta A(x)/|B|),
+    with A the number of (wedge, cell) grid cells covered by the union of the boxes.
+    """
+    subsets = wedge_subsets()
+    configs, logw = [], []
+    for combo in itertools.product(subsets, repeat=L):
+        covered = np.zeros((L, G), bool)
+        for k, cells in enumerate(combo):
+            for t in cells:
+                covered[max(k - 1, 0) : k + 2, max(t - BOX_HALF, 0) : t + BOX_HALF + 1] = True
+        n = sum(len(c) for c in combo)
+        configs.append(combo)
+        logw.append(n * LOG_BETA - ETA_PER_CELL * covered.sum())
+    logw = np.array(logw)
+    p = np.exp(logw - logw.max())
+    return configs, p / p.sum()
+
+
+def _carry(o, b_from, b_to):
+    phi = np.clip(PHI_MAX * np.tanh(o) + b_from - b_to, -0.999 * PHI_MAX, 0.999 * PHI_MAX)
+    return np.arctanh(phi / PHI_MAX)
+
+
+def ancestral_marks(combo, rng) -> list[list[np.ndarray]]:
+    """Marks of a configuration drawn wedge by wedge from the Gaussian Markov chain."""
+    marks: list[list[np.ndarray]] = []
+    for k, cells in enumerate(combo):
+        row = []
+        for t in cells:
+            parents = (
+                []
+                if k == 0
+                else [
+                    (tp, mp)
+                    for tp, mp in zip(combo[k - 1], marks[k - 1], strict=True)
+                    if abs(tp - t) <= NEIGHBOUR
+                ]
+            )
+            if parents:
+                pm = np.array([mp for _, mp in parents])
+                mean = np.array(
+                    [
+                        pm[:, 0].mean(),
+                        pm[:, 1].mean(),
+                        _carry(pm[:, 2], BISECTORS[k - 1], BISECTORS[k]).mean(),
+                    ]
+                )
+                row.append(mean + SD_STEP * rng.standard_normal(3))
+            else:
+                row.append(MEAN0 + SD0 * rng.standard_normal(3))
+        marks.append(row)
+    return marks
