@@ -1,5 +1,53 @@
-"""``erti export``: not implemented yet."""
+"""``erti export``: a reconstruction as a mesh (PLY/OBJ/GLB) or an occupancy grid."""
+
+from __future__ import annotations
 
 
 def register(subparsers) -> None:
-    """Add the ``export`` subcommand (placeholder until implemented)."""
+    """Add the ``export`` subcommand."""
+    p = subparsers.add_parser(
+        "export",
+        help="export a reconstruction as a mesh (.ply/.obj/.glb) or a plan grid (.npz/.png)",
+        description="The format follows the output's extension: .ply, .obj, .glb (facets "
+        "as vertical quads, two triangles each, and the ceiling) or .npz, .png (2D "
+        "occupancy grid of the plan view).",
+    )
+    p.add_argument("result", metavar="RESULT.json", help="reconstruction (or reference .mat)")
+    p.add_argument("-o", "--output", metavar="FILE", required=True)
+    p.add_argument(
+        "--cell-size-m", type=float, default=0.05, help="occupancy cell size (m, default 0.05)"
+    )
+    p.add_argument(
+        "--weighted",
+        action="store_true",
+        help="occupancy cells hold the facets' existence probability instead of 1",
+    )
+    p.add_argument("--binary", action="store_true", help="binary PLY instead of ASCII")
+    p.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    """Check the format, load, export."""
+    from pathlib import Path
+
+    from erti.cli._inputs import load_result
+    from erti.errors import ErtiError
+    from erti.export import GRID_FORMATS, MESH_FORMATS, export_result
+
+    suffix = Path(args.output).suffix.lower()
+    if suffix not in MESH_FORMATS + GRID_FORMATS:
+        known = ", ".join(MESH_FORMATS + GRID_FORMATS)
+        raise ErtiError(
+            f"{args.output}: unknown export format {suffix or '(none)'!r} (use {known})"
+        )
+    result = load_result(args.result)
+    print(
+        export_result(
+            result,
+            args.output,
+            cell_size_m=args.cell_size_m,
+            weighted=args.weighted,
+            binary_ply=args.binary,
+        )
+    )
+    return 0

@@ -1,5 +1,58 @@
-"""``erti plot``: not implemented yet."""
+"""``erti plot``: the figures of a reconstruction (and of its measurement)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from erti.errors import ErtiError
 
 
 def register(subparsers) -> None:
-    """Add the ``plot`` subcommand (placeholder until implemented)."""
+    """Add the ``plot`` subcommand."""
+    p = subparsers.add_parser(
+        "plot",
+        help="draw a reconstruction: 3D scene, plan view, fit, measurement",
+        description="Write scene_3d.png, plan_view.png and, with a measurement, fit.png "
+        "and measurement.png into DIR.",
+    )
+    p.add_argument("result", metavar="RESULT.json", help="reconstruction (or reference .mat)")
+    p.add_argument(
+        "--measurement",
+        metavar="FILE",
+        help="the measurement (default: the result's input file, if readable)",
+    )
+    p.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
+    p.add_argument("--svg", action="store_true", help="also write SVG versions")
+    p.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    """Render every figure first, then write them (atomically) into the folder."""
+    from erti import plotting
+    from erti.cli._inputs import load_measurement, load_result
+
+    result = load_result(args.result)
+    measurement = load_measurement(result, args.result, args.measurement)
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise ErtiError(f"{out}: exists and is not a folder")
+    truth = measurement.truth if measurement is not None else None
+    figures = {
+        "scene_3d": plotting.plot_scene_3d(result),
+        "plan_view": plotting.plot_plan_view(result, truth=truth),
+    }
+    if measurement is not None:
+        figures["fit"] = plotting.plot_fit(result, measurement)
+        figures["measurement"] = plotting.plot_measurement(measurement)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ErtiError(f"{out}: cannot create the folder ({exc.strerror})") from None
+    written = []
+    for name, fig in figures.items():
+        for ext in ("png", "svg") if args.svg else ("png",):
+            path = out / f"{name}.{ext}"
+            plotting.save_figure(fig, path)
+            written.append(path.name)
+    print(f"{out}: wrote {', '.join(written)}")
+    return 0
