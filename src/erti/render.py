@@ -27,15 +27,17 @@ Discretisation
   along the two patch axes, so its range density is a trapezoid whose exact CDF is used to
   split the weight between bins (this is what keeps cm-sized patches accurate at 2.4 mm
   range bins).
-* Visibility: an explicit ray test from the origin ``(0, 0, 0)`` to the patch centre
-  against every wall rectangle and every cylinder.
+* Visibility: explicit ray tests from the origin ``(0, 0, 0)`` against every wall
+  rectangle and every cylinder, to the patch centre and to the four corners of a sub-grid;
+  where they disagree (the patch straddles a shadow edge) the patch's weight is scaled by
+  its visible fraction over the whole ``m x m`` sub-grid.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -45,6 +47,7 @@ from erti.scene import Scene
 
 __all__ = [
     "DEFAULT_PATCH_SIZE_M",
+    "DEFAULT_VISIBILITY_SAMPLES",
     "apply_irf",
     "gaussian_irf",
     "render_azimuth_range",
@@ -55,6 +58,9 @@ __all__ = [
 #: Default patch edge length (m). Halving it changes a room transient by well under
 #: 0.1 % relative L1 (tests/test_render.py, docs/simulator.md).
 DEFAULT_PATCH_SIZE_M = 0.01
+
+#: Sub-grid size of the visibility test on patches that straddle a shadow edge.
+DEFAULT_VISIBILITY_SAMPLES = 8
 
 #: Patches per batch (bounds memory: a batch holds ~20 arrays of this length).
 _BATCH = 100_000
@@ -76,6 +82,11 @@ class _Patches:
     weight: np.ndarray  # albedo * cos_s^2 * (z/R)^2 / R^4 * dA, eq. (3.1), before visibility
     spread_a_m: np.ndarray  # range extent along the first patch axis (m)
     spread_b_m: np.ndarray  # range extent along the second patch axis (m)
+    edge_a: np.ndarray  # (n, 3) the patch's first edge vector (m)
+    edge_b: np.ndarray  # (n, 3) the patch's second edge vector (m)
+
+    def take(self, index) -> _Patches:
+        return _Patches(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
 
 
 # --- the instrument response ----------------------------------------------------------
@@ -192,7 +203,9 @@ def _wall_patches(
         cos_s = np.abs(x * normal[0] + y * normal[1]) / r  # two-sided: the face towards 0
         weight = wall.albedo * cos_s**2 * (z / r) ** 2 / r**4 * (ds * dz)  # eq. (3.1)
         grad_s = np.abs(x * tangent[0] + y * tangent[1]) / r  # dR/ds
-        yield _Patches(x, y, z, weight, ds * grad_s, dz * z / r)
+        edge_a = np.broadcast_to(ds * np.array([tangent[0], tangent[1], 0.0]), (x.size, 3))
+        edge_b = np.broadcast_to(np.array([0.0, 0.0, dz]), (x.size, 3))
+        yield _Patches(x, y, z, weight, ds * grad_s, dz * z / r, edge_a, edge_b)
 
 
 def _cylinder_patches(
@@ -241,7 +254,9 @@ def _cylinder_patches(
         cos_s = np.maximum(0.0, -(x * nx + y * ny) / r)  # outward normal; back faces give 0
         weight = cyl.albedo * cos_s**2 * (z / r) ** 2 / r**4 * (rho * dpsi * dz)  # eq. (3.1)
         grad_s = np.abs(-x * ny + y * nx) / r  # dR/ds along the tangent (-sin, cos)
-        yield _Patches(x, y, z, weight, rho * dpsi * grad_s, dz * z / r)
+        edge_a = rho * dpsi * np.stack([-ny, nx, np.zeros_like(nx)], axis=1)
+        edge_b = np.broadcast_to(np.array([0.0, 0.0, dz]), (x.size, 3))
+        yield _Patches(x, y, z, weight, rho * dpsi * grad_s, dz * z / r, edge_a, edge_b)
 
 
 def _ceiling_patches(
@@ -279,35 +294,74 @@ def _ceiling_patches(
         cos_s = zc / big_r  # normal (0, 0, -1)
         area = r * dr * dtheta
         weight = ceiling.albedo * cos_s**2 * (zc / big_r) ** 2 / big_r**4 * area  # eq. (3.1)
-        yield _Patches(x, y, z, weight, dr * r / big_r, np.zeros_like(r))
+        ct, st = np.cos(theta), np.sin(theta)
+        edge_a = dr * np.stack([ct, st, np.zeros_like(ct)], axis=1)
+        edge_b = (r * dtheta)[:, None] * np.stack([-st, ct, np.zeros_like(ct)], axis=1)
+        yield _Patches(x, y, z, weight, dr * r / big_r, np.zeros_like(r), edge_a, edge_b)
 
 
 # --- visibility -----------------------------------------------------------------------
-def _visible(p: _Patches, scene: Scene, clip_m: float) -> np.ndarray:
-    """Boolean (n,): the segment from the origin to each patch centre hits no surface."""
-    vis = np.ones(p.x.size, dtype=bool)
+def _visible(x: np.ndarray, y: np.ndarray, z: np.ndarray, scene: Scene, clip_m: float):
+    """Boolean (n,): the segment from the origin to each point hits no surface."""
+    vis = np.ones(x.size, dtype=bool)
     for wall in scene.walls:
         h = min(wall.height_m, clip_m)
         ex, ey = wall.p1[0] - wall.p0[0], wall.p1[1] - wall.p0[1]
         # t P_xy = p0 + u e  ->  [P_xy, -e] [t, u]^T = p0
-        det = -p.x * ey + ex * p.y
+        det = -x * ey + ex * y
         ok = np.abs(det) > 1e-15
         det = np.where(ok, det, 1.0)
         t = (-wall.p0[0] * ey + ex * wall.p0[1]) / det
-        u = (p.x * wall.p0[1] - p.y * wall.p0[0]) / det
-        blocked = ok & (t > 0) & (t < 1 - _T_EPS) & (u >= 0) & (u <= 1) & (t * p.z < h)
+        u = (x * wall.p0[1] - y * wall.p0[0]) / det
+        blocked = ok & (t > 0) & (t < 1 - _T_EPS) & (u >= 0) & (u <= 1) & (t * z < h)
         vis &= ~blocked
     for cyl in scene.cylinders:
         h = min(cyl.height_m, clip_m)
         cx, cy = cyl.center
-        pp = p.x * p.x + p.y * p.y
-        pc = p.x * cx + p.y * cy
+        pp = x * x + y * y
+        pc = x * cx + y * cy
         disc = pc * pc - pp * (cx * cx + cy * cy - cyl.radius_m**2)
         ok = disc > 0
         t1 = (pc - np.sqrt(np.where(ok, disc, 0.0))) / np.where(pp > 0, pp, 1.0)
         # the ray rises from z = 0: if it enters the footprint above the top it never hits
-        blocked = ok & (t1 > 0) & (t1 < 1 - _T_EPS) & (t1 * p.z < h)
+        blocked = ok & (t1 > 0) & (t1 < 1 - _T_EPS) & (t1 * z < h)
         vis &= ~blocked
+    return vis
+
+
+def _visible_fraction(p: _Patches, scene: Scene, clip_m: float, m: int) -> np.ndarray:
+    """Visible fraction (n,) of each patch.
+
+    The centre and the four corners of an ``m x m`` sub-grid are tested; where they
+    disagree (the patch straddles a shadow edge) the fraction is the mean over all
+    ``m * m`` sub-grid points, so a shadow edge costs ~1/(2m) of a patch, not 1/2.
+    """
+    if not scene.walls and not scene.cylinders:
+        return np.ones(p.x.size)
+    centre = np.stack([p.x, p.y, p.z], axis=1)
+    vis = _visible(p.x, p.y, p.z, scene, clip_m).astype(float)
+    if m <= 1:
+        return vis
+    off = (np.arange(m) + 0.5) / m - 0.5  # sub-grid offsets in patch units
+    mixed = np.zeros(p.x.size, dtype=bool)
+    for a in (off[0], off[-1]):
+        for b in (off[0], off[-1]):
+            q = centre + a * p.edge_a + b * p.edge_b
+            mixed |= _visible(q[:, 0], q[:, 1], q[:, 2], scene, clip_m) != (vis > 0)
+    idx = np.flatnonzero(mixed)
+    if idx.size:
+        a, b = np.meshgrid(off, off, indexing="ij")
+        a, b = a.ravel(), b.ravel()
+        step = max(1, _BATCH // (m * m))
+        for s in range(0, idx.size, step):
+            i = idx[s : s + step]
+            q = (
+                centre[i, None, :]
+                + a[None, :, None] * p.edge_a[i, None, :]
+                + b[None, :, None] * p.edge_b[i, None, :]
+            ).reshape(-1, 3)
+            v = _visible(q[:, 0], q[:, 1], q[:, 2], scene, clip_m).reshape(i.size, m * m)
+            vis[i] = v.mean(axis=1)
     return vis
 
 
@@ -376,6 +430,7 @@ def render_wedges(
     patch_size_m: float = DEFAULT_PATCH_SIZE_M,
     irf: np.ndarray | None = None,
     rng: np.random.Generator | int | None = None,
+    visibility_samples: int = DEFAULT_VISIBILITY_SAMPLES,
 ) -> np.ndarray:
     """Transients of the parts of a scene lying in azimuth wedges, by brute-force patch sums.
 
@@ -404,6 +459,9 @@ def render_wedges(
     rng : Generator, int or None
         ``None`` (default): deterministic midpoint patches. Otherwise each patch's
         evaluation point is drawn uniformly inside it (stratified sampling).
+    visibility_samples : int
+        Patches that straddle a shadow edge (their centre and sub-grid corners disagree)
+        get a visible fraction from ``visibility_samples**2`` ray tests; 1: centre only.
 
     Returns
     -------
@@ -421,6 +479,9 @@ def render_wedges(
     edges = np.clip(edges, 0.0, np.pi)
     rng = None if rng is None else np.random.default_rng(rng)
     num_bins = int(num_bins)
+    if int(visibility_samples) != visibility_samples or visibility_samples < 1:
+        raise ErtiError(f"visibility_samples must be an integer >= 1, got {visibility_samples}")
+    visibility_samples = int(visibility_samples)
 
     cuts = np.unique(edges)
     if cuts.size < 2:
@@ -449,15 +510,13 @@ def render_wedges(
     hist = np.zeros((num_groups, num_bins))
     for p in batches():
         for s in range(0, p.x.size, _BATCH):
-            sl = slice(s, s + _BATCH)
-            q = _Patches(*(getattr(p, f)[sl] for f in _Patches.__dataclass_fields__))
-            theta = np.arctan2(q.y, q.x)
-            keep = _inside(theta, cuts[0], cuts[-1]) & (q.weight > 0)
-            if not np.any(keep):
+            q = p.take(slice(s, s + _BATCH))
+            keep = _inside(np.arctan2(q.y, q.x), cuts[0], cuts[-1]) & (q.weight > 0)
+            q = q.take(keep)
+            if q.x.size == 0:
                 continue
-            q = _Patches(*(getattr(q, f)[keep] for f in _Patches.__dataclass_fields__))
-            vis = _visible(q, scene, clip_m)
-            q = _Patches(*(getattr(q, f)[vis] for f in _Patches.__dataclass_fields__))
+            frac = _visible_fraction(q, scene, clip_m, visibility_samples)
+            q = replace(q, weight=q.weight * frac).take(frac > 0)
             if q.x.size == 0:
                 continue
             groups = np.clip(
@@ -478,6 +537,7 @@ def render_azimuth_range(
     patch_size_m: float = DEFAULT_PATCH_SIZE_M,
     irf: np.ndarray | None = None,
     rng: np.random.Generator | int | None = None,
+    visibility_samples: int = DEFAULT_VISIBILITY_SAMPLES,
 ) -> np.ndarray:
     """Transient of the part of a scene whose azimuth lies in ``[theta_lo_rad, theta_hi_rad]``.
 
@@ -497,6 +557,7 @@ def render_azimuth_range(
         patch_size_m=patch_size_m,
         irf=irf,
         rng=rng,
+        visibility_samples=visibility_samples,
     )[0]
 
 
@@ -518,7 +579,7 @@ def render_spot_histograms(
     spot_angles_rad : ndarray of shape (N,)
         Floor polar angles ``phi_k`` in [-pi, 0], strictly decreasing.
     **kw
-        ``patch_size_m``, ``irf``, ``rng``: see :func:`render_wedges`.
+        ``patch_size_m``, ``irf``, ``rng``, ``visibility_samples``: see :func:`render_wedges`.
 
     Returns
     -------
