@@ -1,1 +1,40 @@
-"""erti.forward."""
+"""The closed-form forward model: one wedge's transient from facets and a ceiling.
+
+Python-facing: :func:`wedge_transient`, :func:`facet_transient`,
+:func:`ceiling_transient`, :func:`kernel_inputs`, :func:`gaussian_irf`.
+Numba kernels (for the sampler): :func:`transient_into`, :func:`model_into`,
+:func:`convolve_irf_into`, :func:`gaussian_loglik`, :func:`work_size`.
+The equations are in docs/model.md.
+"""
+
+from erti.forward.kernels import (
+    WORK_PER_FACET,
+    convolve_irf_into,
+    gaussian_loglik,
+    model_into,
+    transient_into,
+    work_size,
+)
+from erti.forward.model import (
+    KernelInputs,
+    ceiling_transient,
+    facet_transient,
+    gaussian_irf,
+    kernel_inputs,
+    wedge_transient,
+)
+
+__all__ = [
+    "WORK_PER_FACET",
+    "KernelInputs",
+    "ceiling_transient",
+    "convolve_irf_into",
+    "facet_transient",
+    "gaussian_irf",
+    "gaussian_loglik",
+    "kernel_inputs",
+    "model_into",
+    "transient_into",
+    "wedge_transient",
+    "work_size",
+]
