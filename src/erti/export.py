@@ -8,8 +8,8 @@ hidden scene y > 0, z up), in metres:
   faces the edge (the side the measurement saw); its 4 vertices are not shared with any
   other facet, so a per-vertex colour is also a per-facet colour;
 * the ceiling (if any) is a polygon over the reconstructed extent (see
-  :func:`ceiling_outline_xy`) at its height, fanned into triangles from the origin, its
-  normal facing down.
+  :func:`ceiling_outline_xy`) at its height, fanned into triangles from the origin (one
+  per wedge), its normal facing down.
 
 Formats, all written here without a mesh library: PLY (ASCII or binary little-endian;
 per-vertex and per-face ``red green blue`` colours), OBJ (per-vertex colours as the
@@ -173,8 +173,14 @@ def room_mesh(result: Reconstruction, *, include_ceiling: bool = True) -> RoomMe
             ring = np.column_stack([outline, np.full(len(outline), result.ceiling.height_m)])
             vertices.append(ring)
             # Fan from the origin (index 0); the outline runs counter-clockwise seen from
-            # above, so (0, j+1, j) faces down, towards the floor.
-            tri = [(base, base + j + 1, base + j) for j in range(1, len(outline) - 1)]
+            # above, so (0, j+1, j) faces down, towards the floor. Consecutive points on
+            # one shared wedge ray are collinear with the origin: those triangles have no
+            # area and are dropped, leaving one triangle per wedge.
+            tri = []
+            for j in range(1, len(outline) - 1):
+                a, b = outline[j], outline[j + 1]
+                if abs(a[0] * b[1] - a[1] * b[0]) > 1e-12 * max(1.0, a @ a + b @ b):
+                    tri.append((base, base + j + 1, base + j))
             faces += tri
             vertex_rgb.append(np.tile(_CEILING_RGB, (len(outline), 1)))
             face_rgb.append(np.tile(_CEILING_RGB, (len(tri), 1)))
