@@ -98,6 +98,9 @@ class FacetEstimate:
     std : dict
         Posterior standard deviations of ``distance_m``, ``height_m``, ``albedo``,
         ``orientation_rad``.
+    mean : dict
+        Posterior means of the same four quantities (over the posterior samples that
+        contain this facet).
     """
 
     wedge: int
@@ -109,6 +112,7 @@ class FacetEstimate:
     p1: tuple[float, float]
     existence_probability: float = 1.0
     std: dict[str, float] = field(default_factory=lambda: dict.fromkeys(_STD_KEYS, 0.0))
+    mean: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -159,6 +163,7 @@ class Reconstruction:
                     "p1": list(f.p1),
                     "existence_probability": f.existence_probability,
                     "std": {k: f.std.get(k, 0.0) for k in _STD_KEYS},
+                    "mean": {k: f.mean[k] for k in _STD_KEYS if k in f.mean},
                 }
                 for f in self.facets
             ],
@@ -207,6 +212,9 @@ class Reconstruction:
                     p1=(_finite(f["p1"][0]), _finite(f["p1"][1])),
                     existence_probability=_finite(f.get("existence_probability", 1.0)),
                     std={k: _finite(f.get("std", {}).get(k, 0.0)) for k in _STD_KEYS},
+                    mean={
+                        k: _finite(v) for k, v in (f.get("mean") or {}).items() if k in _STD_KEYS
+                    },
                 )
                 for f in d["facets"]
             )

@@ -26,7 +26,7 @@ import numpy as np
 from scipy import special
 
 from erti.forward import model_into, work_size
-from erti.inference.prior import PriorParams, full_log_prior, local_log_prior
+from erti.inference.prior import PriorParams, _local, full_log_prior
 from erti.inference.state import State
 
 __all__ = ["LevelData", "Posterior"]
@@ -170,6 +170,10 @@ class Posterior:
         self._phys = np.zeros((self.capacity + 1, 4))
         self._model = np.zeros(data.num_bins)
         self._work = np.zeros(work_size(data.num_bins, self.capacity + 1))
+        K = self.capacity + 1
+        self._lo = np.empty(3 * K + 3, np.int64)
+        self._hi = np.empty(3 * K + 3, np.int64)
+        self._buf = np.empty(3)
         if likelihood == "skellam":
             mu_l = np.maximum(data.lower.astype(float), 0.5)
             self._mu_lower = mu_l
@@ -270,12 +274,37 @@ class Posterior:
         rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
         if rows.shape[0] > self.capacity:
             return -math.inf, 0.0
-        new = local_log_prior(state.F, state.n, k, rows, rows.shape[0], self.prior)
+        new = self._local_prior(state, k, rows, rows.shape[0])
         if new == -math.inf:
             return -math.inf, 0.0
-        old = local_log_prior(state.F, state.n, k, state.F[k], int(state.n[k]), self.prior)
+        old = self._local_prior(state, k, state.F[k], int(state.n[k]))
         ll = self.wedge_loglik(k, rows, state.ceiling_height_m, state.ceiling_albedo)
         return new - old, ll
+
+    def _local_prior(self, state: State, k: int, rows: np.ndarray, nk: int) -> float:
+        """:func:`erti.inference.prior.local_log_prior` with this posterior's buffers."""
+        p = self.prior
+        return _local(
+            state.F,
+            state.n,
+            rows,
+            nk,
+            k,
+            p.log_beta,
+            p.eta_per_cell,
+            p.box_half_cells,
+            p.hard_core_cells,
+            p.neighbour_cells,
+            p.mark_mean,
+            p.mark_std,
+            p.mark_step_std,
+            p.bisectors_rad,
+            p.orientation_max_rad,
+            p.num_cells,
+            self._lo,
+            self._hi,
+            self._buf,
+        )
 
     def evaluate_ceiling(
         self, state: State, height_m: float, albedo: float

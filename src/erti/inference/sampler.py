@@ -8,6 +8,7 @@ move recomputes every wedge.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -88,14 +89,14 @@ def run_chain(
     ChainResult
     """
     w = np.asarray(weights, dtype=float)
-    cum = np.cumsum(w / w.sum())
+    cum = list(np.cumsum(w / w.sum()))
     cum[-1] = 1.0
     lp = posterior.log_posterior(state)
     map_state, map_lp = state, -math.inf
     acceptance: dict[str, list[int]] = {}
     tr_lp, tr_n, tr_c, samples = [], [], [], []
     for it in range(num_moves):
-        move = moves[int(np.searchsorted(cum, rng.random(), side="right"))]
+        move = moves[bisect.bisect_right(cum, rng.random())]
         prop = move.propose(state, rng)
         if prop is not None:
             stats = acceptance.setdefault(prop.kind, [0, 0])

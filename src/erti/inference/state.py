@@ -43,6 +43,14 @@ class State(NamedTuple):
         """Total number of facets."""
         return int(self.n.sum())
 
+    def locate(self, r: int) -> tuple[int, int]:
+        """Wedge and row of the ``r``-th facet in wedge-major order (0 <= r < num_facets)."""
+        for k, m in enumerate(self.n):
+            if r < m:
+                return k, int(r)
+            r -= m
+        raise IndexError("facet index out of range")
+
     def wedge_rows(self, k: int) -> np.ndarray:
         """ndarray of shape (n[k], 4): wedge ``k``'s facet rows (a view)."""
         return self.F[k, : self.n[k]]

@@ -78,9 +78,7 @@ class BirthDeath(Move):
             return Proposal(k, rows, None, log_ratio, "birth")
         if N == 0:
             return None
-        r = int(rng.integers(N))
-        k = int(np.searchsorted(np.cumsum(state.n), r, side="right"))
-        i = r - int(np.sum(state.n[:k]))
+        k, i = state.locate(int(rng.integers(N)))
         row = state.F[k, i].copy()
         rows = np.delete(state.wedge_rows(k), i, axis=0)
         # the reverse birth starts from the state without the facet: parents live in

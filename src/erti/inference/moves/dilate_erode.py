@@ -46,9 +46,8 @@ class DilateErode(Move):
             return None
         p = self.post.prior
         if rng.random() < 0.5:  # dilate
-            r = int(rng.integers(N))
-            kp = int(np.searchsorted(np.cumsum(state.n), r, side="right"))
-            parent = state.F[kp, r - int(np.sum(state.n[:kp]))]
+            kp, ip = state.locate(int(rng.integers(N)))
+            parent = state.F[kp, ip]
             sides = [s for s in (kp - 1, kp + 1) if 0 <= s < L]
             k = sides[int(rng.integers(len(sides)))]
             t = parent[0] + float(rng.integers(-self.D, self.D + 1))

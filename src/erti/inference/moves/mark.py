@@ -29,9 +29,7 @@ class Mark(Move):
         N = state.num_facets
         if N == 0:
             return None
-        r = int(rng.integers(N))
-        k = int(np.searchsorted(np.cumsum(state.n), r, side="right"))
-        i = r - int(np.sum(state.n[:k]))
+        k, i = state.locate(int(rng.integers(N)))
         rows = state.wedge_rows(k).copy()
         if rng.random() < self.flip:
             rows[i, 3] = -rows[i, 3]

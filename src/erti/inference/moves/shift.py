@@ -24,9 +24,7 @@ class Shift(Move):
         N = state.num_facets
         if N == 0:
             return None
-        r = int(rng.integers(N))
-        k = int(np.searchsorted(np.cumsum(state.n), r, side="right"))
-        i = r - int(np.sum(state.n[:k]))
+        k, i = state.locate(int(rng.integers(N)))
         step = float(np.rint(self.std * rng.standard_normal()))
         if step == 0.0:
             step = 1.0 if rng.random() < 0.5 else -1.0

@@ -1,0 +1,268 @@
+"""Preparing one resolution level: data, range grid, data scale, ceiling and candidates.
+
+Follows erti-model.md section 5 ("Initialisation"):
+
+* the **gate**: bins with no counts in any spot lie outside the detector's gate and
+  carry no information (zero weight);
+* the **ceiling** height by cross-correlating the summed wedge differences with the
+  summed ceiling template (noise-whitened), its albedo by weighted least squares;
+* **candidate ranges** per wedge by a matched filter on the noise-whitened differences
+  (after removing the ceiling's fitted contribution): the score of a range ``r`` is the
+  whitened correlation ``<f_r, y_k>_w / sqrt(<f_r, f_r>_w)`` of the data with a
+  fronto-parallel facet's response ``f_r``, i.e. the signal-to-noise ratio of the best
+  single facet at that range;
+* the **data scale** (``gain``, counts per unit transient) as the median over wedges of
+  the best single facet's amplitude, so that typical albedos are about 1.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from erti.constants import SPEED_OF_LIGHT_M_PER_S
+from erti.errors import ErtiError
+from erti.forward import gaussian_irf, wedge_transient
+from erti.inference.posterior import LevelData
+from erti.inference.settings import ReconstructionSettings
+from erti.measurement import Measurement
+from erti.preprocess import difference, rebin_spots, rebin_time
+
+__all__ = ["InitialGuess", "prepare_level"]
+
+_HALF_C = 0.5 * SPEED_OF_LIGHT_M_PER_S
+
+
+class InitialGuess(NamedTuple):
+    """The initial ceiling and one facet per wedge from the matched filter.
+
+    Attributes
+    ----------
+    ceiling_height_m, ceiling_albedo : float
+    facet_range_m : ndarray of shape (L,)
+        Best single-facet range per wedge (NaN where no facet stands out).
+    facet_albedo : ndarray of shape (L,)
+        Its least-squares albedo (relative to ``gain``).
+    scores : ndarray of shape (L, R)
+        Matched-filter scores on the analysis bin ranges ``score_range_m``.
+    score_range_m : ndarray of shape (R,)
+    """
+
+    ceiling_height_m: float
+    ceiling_albedo: float
+    facet_range_m: np.ndarray
+    facet_albedo: np.ndarray
+    scores: np.ndarray
+    score_range_m: np.ndarray
+
+
+def _gate(counts: np.ndarray) -> np.ndarray:
+    """Bins inside the detector gate.
+
+    A bin is inside when all spots together recorded more than 0.1 % of the median
+    positive bin total there: stray counts before the gate opens do not count.
+    """
+    total = counts.sum(axis=0)
+    positive = total[total > 0]
+    if positive.size == 0:
+        return total > 0
+    return total > 1e-3 * float(np.median(positive))
+
+
+def _ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z):
+    """Total chi^2 reduction of the best "one full-height wall + ceiling" fit per wedge.
+
+    For ceiling height ``z``, each wedge is fitted by non-negative weighted least squares
+    with a fronto-parallel wall of height ``z`` at the best of ``ranges`` plus the ceiling
+    (each wedge its own amplitudes); returns the summed chi^2 reduction and the median
+    ceiling amplitude (counts per unit transient).
+    """
+    T = y.shape[1]
+    F = np.array(
+        [wedge_transient([[r, z, 1.0, 0.0]], None, half_angle, t0, bw, T, irf) for r in ranges]
+    )
+    c = wedge_transient(np.zeros((0, 4)), (z, 1.0), half_angle, t0, bw, T, irf)
+    total, amps = 0.0, []
+    for k in range(y.shape[0]):
+        w = inv_var[k]
+        a = (F * F) @ w
+        b = F @ (c * w)
+        cc = float(c @ (c * w))
+        fy = F @ (y[k] * w)
+        cy = float(c @ (y[k] * w))
+        det = a * cc - b * b
+        safe = np.where(det > 0, det, 1.0)
+        A = (cc * fy - b * cy) / safe
+        C = (a * cy - b * fy) / safe
+        both = (det > 0) & (A > 0) & (C > 0)
+        red = np.where(both, (cc * fy**2 - 2 * b * fy * cy + a * cy**2) / safe, 0.0)
+        single = np.where((a > 0) & (fy > 0), fy**2 / np.where(a > 0, a, 1.0), 0.0)
+        red = np.maximum(red, single)
+        j = int(np.argmax(red))
+        total += float(red[j])
+        amps.append(float(C[j]) if both[j] and red[j] > single[j] else 0.0)
+    return total, float(np.median(amps))
+
+
+def _fit_ceiling(y, inv_var, half_angle, t0, bw, irf, centres_m, gate_idx, r_min, r_max):
+    """Ceiling height (m) and amplitude: a grid search, then a finer one about the best.
+
+    The ceiling is the one contribution every wedge shares with the same timing; walls
+    differ from wedge to wedge. Fitting each wedge by its best single wall plus the
+    ceiling and summing the fit improvements over wedges singles the ceiling height out
+    (a plain cross-correlation of the summed signal is dominated by the walls).
+    """
+    lo_i, hi_i = gate_idx[0], gate_idx[-1]
+    ranges = centres_m[lo_i:hi_i:2]
+    ranges = ranges[(ranges >= r_min) & (ranges <= r_max)]
+    z_lo, z_hi = max(1.2, r_min + 0.2), max(min(6.0, r_max - 0.3), 1.5)
+    coarse = np.arange(z_lo, z_hi + 1e-9, 0.1)
+    scores = [_ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z)[0] for z in coarse]
+    z0 = float(coarse[int(np.argmax(scores))])
+    fine = np.arange(max(z_lo, z0 - 0.08), min(z_hi, z0 + 0.08) + 1e-9, 0.02)
+    results = [_ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z) for z in fine]
+    j = int(np.argmax([r[0] for r in results]))
+    return float(fine[j]), max(results[j][1], 0.0)
+
+
+def prepare_level(
+    meas: Measurement,
+    settings: ReconstructionSettings,
+    *,
+    spot_factor: int = 1,
+    gain: float | None = None,
+    ceiling: tuple[float, float] | None = None,
+) -> tuple[LevelData, InitialGuess]:
+    """Everything one resolution level of the sampler needs.
+
+    Parameters
+    ----------
+    meas : Measurement
+        The full measurement (corrupted spots already removed).
+    settings : ReconstructionSettings
+    spot_factor : int
+        Adjacent spots summed (2 for the coarse level).
+    gain : float, optional
+        Data scale to reuse (the fine level reuses the coarse level's, so that albedos
+        mean the same at both); estimated if ``None``.
+    ceiling : (height_m, albedo), optional
+        Ceiling to start from; estimated if ``None``.
+
+    Returns
+    -------
+    LevelData, InitialGuess
+    """
+    m = rebin_spots(meas, spot_factor) if spot_factor > 1 else meas
+    if settings.time_rebin > 1:
+        m = rebin_time(m, settings.time_rebin)
+    if m.num_spots < 2:
+        raise ErtiError(f"{meas.provenance.source}: too few spots for {spot_factor}x rebinning")
+    sig = difference(m)
+    L, T = sig.num_wedges, sig.num_bins
+    bw, t0 = sig.bin_width_s, sig.first_bin_s
+    gate = _gate(m.counts)
+    if not gate.any():
+        raise ErtiError(f"{meas.provenance.source}: the measurement holds no photons")
+    inv_var = np.where(gate[None, :], 1.0 / sig.variance, 0.0)
+
+    if sig.irf is not None:
+        irf = np.ascontiguousarray(sig.irf, dtype=float)
+    elif settings.irf_fwhm_s:
+        irf = gaussian_irf(settings.irf_fwhm_s, bw)
+    else:
+        irf = np.zeros(0)
+
+    edges = sig.wedge_edges_rad
+    half = 0.5 * (edges[:, 1] - edges[:, 0]) * settings.width_factor
+    bisectors = 0.5 * (edges[:, 0] + edges[:, 1])
+
+    centres_m = sig.bin_centers_range_m()
+    gate_idx = np.flatnonzero(gate)
+    r_gate_lo, r_gate_hi = centres_m[gate_idx[0]], centres_m[gate_idx[-1]]
+    step = settings.range_step_m or _HALF_C * meas.bin_width_s
+    r_min = (
+        settings.min_range_m if settings.min_range_m is not None else max(0.05, r_gate_lo - 0.25)
+    )
+    r_max = settings.max_range_m if settings.max_range_m is not None else r_gate_hi
+    if not r_max > r_min:
+        raise ErtiError(f"range window is empty: min {r_min:.3f} m, max {r_max:.3f} m")
+    G = int(math.floor((r_max - r_min) / step)) + 1
+
+    y = np.ascontiguousarray(sig.y)
+    g_ref = float(np.median(half))
+
+    # --- ceiling height: the one shape shared by every wedge (see _fit_ceiling)
+    if ceiling is None:
+        ceil_h, ceil_amp = _fit_ceiling(
+            y, inv_var, g_ref, t0, bw, irf, centres_m, gate_idx, r_min, r_max
+        )
+    else:
+        ceil_h, ceil_amp = ceiling[0], math.nan
+
+    # --- matched filter on the whitened differences (ceiling removed)
+    c_unit = np.array(
+        [wedge_transient(np.zeros((0, 4)), (ceil_h, 1.0), g, t0, bw, T, irf) for g in half]
+    )
+    if ceiling is not None and gain is not None:
+        ceil_amp = ceiling[1] * gain
+    resid = y - ceil_amp * c_unit
+    in_window = (centres_m >= r_min) & (centres_m <= r_max)
+    score_r = centres_m[in_window]
+    tall = 0.95 * ceil_h
+    templates = {}
+    for g in np.unique(np.round(half, 12)):
+        templates[g] = np.array(
+            [wedge_transient([[r, tall, 1.0, 0.0]], None, g, t0, bw, T, irf) for r in score_r]
+        )
+    scores = np.zeros((L, score_r.size))
+    amps = np.zeros((L, score_r.size))
+    for k in range(L):
+        Tm = templates[np.round(half[k], 12)]
+        num = Tm @ (resid[k] * inv_var[k])
+        den = (Tm * Tm) @ inv_var[k]
+        ok = den > 0
+        scores[k, ok] = num[ok] / np.sqrt(den[ok])
+        amps[k, ok] = num[ok] / den[ok]
+    best_j = np.argmax(scores, axis=1)
+    best_s = scores[np.arange(L), best_j]
+    strong = best_s > 5.0
+    if gain is None:
+        gain = float(np.median(amps[np.arange(L), best_j][strong])) if strong.any() else 1.0
+        gain = gain if gain > 0 else 1.0
+    ceil_albedo = ceiling[1] if ceiling is not None else max(ceil_amp / gain, 1e-3)
+    facet_range = np.where(strong, score_r[best_j], np.nan)
+    facet_albedo = np.where(strong, amps[np.arange(L), best_j] / gain, np.nan)
+
+    # --- birth-range distribution on the fine range grid
+    cell_r = r_min + step * np.arange(G)
+    j_of_cell = np.clip(np.searchsorted(score_r, cell_r), 0, score_r.size - 1)
+    q = np.maximum(scores, 0.0)[:, j_of_cell] ** 2
+    q_sum = q.sum(axis=1, keepdims=True)
+    q = np.where(q_sum > 0, q / np.where(q_sum > 0, q_sum, 1.0), 1.0 / G)
+    q = (1.0 - settings.candidate_floor) * q + settings.candidate_floor / G
+    log_q = np.log(q / q.sum(axis=1, keepdims=True))
+
+    data = LevelData(
+        y=y,
+        inv_var=np.ascontiguousarray(inv_var),
+        lower=np.ascontiguousarray(sig.lower),
+        upper=np.ascontiguousarray(sig.upper),
+        wedge_edges_rad=np.ascontiguousarray(edges),
+        wedge_index=np.asarray(sig.wedge_index),
+        model_half_angle_rad=np.ascontiguousarray(half),
+        bisectors_rad=np.ascontiguousarray(bisectors),
+        first_bin_s=float(t0),
+        bin_width_s=float(bw),
+        irf=irf,
+        gain=float(gain),
+        min_range_m=float(r_min),
+        range_step_m=float(step),
+        num_cells=G,
+        log_candidates=np.ascontiguousarray(log_q),
+    )
+    guess = InitialGuess(
+        float(ceil_h), float(ceil_albedo), facet_range, facet_albedo, scores, score_r
+    )
+    return data, guess

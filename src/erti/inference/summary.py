@@ -1,0 +1,167 @@
+"""From chains to a result: MAP post-processing, per-facet posterior statistics, R-hat.
+
+* **Post-processing** of the MAP configuration (erti-model.md section 5): heights are
+  capped at the ceiling (already in the forward model's parameter map); facets shorter
+  than ``min_height_m`` or whose removal lowers their wedge's log-likelihood by less than
+  ``min_delta_loglik`` are removed; a facet whose orientation sign the posterior leaves
+  undecided takes the sign that brings its normal closest to its neighbours'.
+* **Uncertainty**: for each retained MAP facet, the posterior samples (all chains,
+  after burn-in) are searched for a facet in the same wedge within ``match_radius_m``;
+  the fraction of samples with one is its existence probability, and the matched
+  facets' physical parameters give its posterior mean and standard deviation.
+* **Chain agreement**: split R-hat (Gelman et al., Bayesian Data Analysis, 3rd ed.,
+  eq. 11.4) of scalar summaries across chains.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from erti.inference.posterior import Posterior
+from erti.inference.sampler import ChainResult
+from erti.inference.state import State
+
+__all__ = ["facet_statistics", "physical_rows", "postprocess_map", "split_rhat"]
+
+
+def physical_rows(rows: np.ndarray, post: Posterior, ceiling_height_m: float) -> np.ndarray:
+    """Transformed rows ``[t, a, h, o]`` (m, 4) to ``[distance_m, height_m, albedo, phi]``."""
+    d = post.data
+    rows = np.asarray(rows, float).reshape(-1, 4)
+    out = np.empty_like(rows)
+    out[:, 0] = d.min_range_m + rows[:, 0] * d.range_step_m
+    out[:, 1] = np.minimum(np.exp(rows[:, 2]), ceiling_height_m)
+    out[:, 2] = np.exp(rows[:, 1])
+    out[:, 3] = post.prior.orientation_max_rad * np.tanh(rows[:, 3])
+    return out
+
+
+def split_rhat(chains: list[np.ndarray]) -> float:
+    """Split R-hat of a scalar across chains (BDA3 eq. 11.4); 1 means agreement.
+
+    Each chain is cut in two halves, so a single chain is compared with itself.
+    Returns NaN if there are fewer than 4 draws per chain or no variance at all.
+    """
+    halves = []
+    for c in chains:
+        c = np.asarray(c, float)
+        n = c.size // 2
+        if n < 2:
+            return math.nan
+        halves += [c[:n], c[n : 2 * n]]
+    x = np.array(halves)
+    n = x.shape[1]
+    w = x.var(axis=1, ddof=1).mean()
+    b = n * x.mean(axis=1).var(ddof=1)
+    if w <= 0:
+        return 1.0 if b <= 0 else math.inf
+    var_plus = (n - 1) / n * w + b / n
+    return float(math.sqrt(var_plus / w))
+
+
+def postprocess_map(
+    state: State, post: Posterior, *, min_height_m: float, min_delta_loglik: float
+) -> State:
+    """Remove negligible facets from a MAP state (see the module docstring)."""
+    for k in range(post.data.num_wedges):
+        while True:
+            rows = state.wedge_rows(k)
+            if rows.shape[0] == 0:
+                break
+            phys = physical_rows(rows, post, state.ceiling_height_m)
+            full = state.loglik[k]
+            worst, worst_gain = -1, math.inf
+            for i in range(rows.shape[0]):
+                without = np.delete(rows, i, axis=0)
+                gain = full - post.wedge_loglik(
+                    k, without, state.ceiling_height_m, state.ceiling_albedo
+                )
+                if phys[i, 1] < min_height_m:
+                    gain = -math.inf
+                if gain < worst_gain:
+                    worst, worst_gain = i, gain
+            if worst_gain >= min_delta_loglik:
+                break
+            without = np.delete(rows, worst, axis=0)
+            ll = post.wedge_loglik(k, without, state.ceiling_height_m, state.ceiling_albedo)
+            state = state.with_wedge(k, without, ll, 0.0)
+    return state
+
+
+def facet_statistics(
+    state: State,
+    post: Posterior,
+    chains: list[ChainResult],
+    *,
+    match_radius_m: float,
+) -> list[dict]:
+    """Posterior statistics of each facet of ``state`` (a post-processed MAP).
+
+    Returns
+    -------
+    list of dict
+        One per facet, in wedge order: ``wedge``, ``map`` (physical row), ``mean``,
+        ``std`` (arrays of 4: distance, height, albedo, orientation), ``existence``,
+        ``sign_fraction`` (fraction of matched samples with positive orientation).
+    """
+    samples = [s for ch in chains for s in ch.samples]
+    ceil_h = np.concatenate([ch.trace_ceiling[:, 0] for ch in chains]) if chains else []
+    d = post.data
+    radius_cells = match_radius_m / d.range_step_m
+    out = []
+    for k in range(d.num_wedges):
+        rows = state.wedge_rows(k)
+        phys = physical_rows(rows, post, state.ceiling_height_m)
+        for i in range(rows.shape[0]):
+            matched = []
+            for s_idx, (idx, srows) in enumerate(samples):
+                cand = srows[idx == k]
+                if cand.shape[0] == 0:
+                    continue
+                dist = np.abs(cand[:, 0] - rows[i, 0])
+                j = int(np.argmin(dist))
+                if dist[j] <= radius_cells:
+                    h = ceil_h[s_idx] if len(ceil_h) else state.ceiling_height_m
+                    matched.append(physical_rows(cand[j], post, h)[0])
+            if matched:
+                m = np.array(matched)
+                mean, std = m.mean(axis=0), m.std(axis=0)
+                sign = float(np.mean(m[:, 3] > 0))
+            else:
+                mean, std, sign = phys[i].copy(), np.zeros(4), float(phys[i, 3] > 0)
+            out.append(
+                {
+                    "wedge": k,
+                    "map": phys[i],
+                    "mean": mean,
+                    "std": std,
+                    "existence": len(matched) / max(len(samples), 1),
+                    "sign_fraction": sign,
+                }
+            )
+    _harmonise_signs(out, post)
+    return out
+
+
+def _harmonise_signs(facets: list[dict], post: Posterior) -> None:
+    """Undecided orientation signs follow the neighbours' absolute normal direction."""
+    bis = post.data.bisectors_rad
+    for f in facets:
+        if not 0.25 <= f["sign_fraction"] <= 0.75 or f["map"][3] == 0:
+            continue
+        k, r, phi = f["wedge"], f["map"][0], f["map"][3]
+        neigh = [
+            g
+            for g in facets
+            if abs(g["wedge"] - k) == 1 and abs(g["map"][0] - r) <= 0.4 and g is not f
+        ]
+        if not neigh:
+            continue
+        target = np.mean([bis[g["wedge"]] + g["map"][3] for g in neigh])
+        if abs(bis[k] - phi - target) < abs(bis[k] + phi - target):
+            f["map"] = f["map"].copy()
+            f["map"][3] = -phi
+            f["mean"] = f["mean"].copy()
+            f["mean"][3] = -f["mean"][3]
