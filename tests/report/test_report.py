@@ -148,6 +148,18 @@ def test_report_in_headless_chromium(report_without_data):
             eye0 = page.evaluate(eye_js)
             box = plot.bounding_box()
             cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+            # Hovering over the room reports a facet's numbers.
+            page.evaluate(
+                f"() => {{ window._hover = []; document.getElementById('{SCENE_DIV_ID}')"
+                ".on('plotly_hover', e => e.points.forEach(q => window._hover.push("
+                "String(q.text || ''))))}"
+            )
+            for dx in range(-200, 201, 50):
+                for dy in range(-150, 151, 50):
+                    page.mouse.move(cx + dx, cy + dy, steps=2)
+                    page.wait_for_timeout(40)
+            hovered = page.evaluate("() => window._hover")
+            assert any("facet in wedge" in t and "height" in t for t in hovered), hovered[:3]
             page.mouse.move(cx, cy)
             page.mouse.down()
             for i in range(1, 11):

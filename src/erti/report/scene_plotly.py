@@ -26,10 +26,10 @@ def facet_hover_text(result: Reconstruction) -> list[str]:
         s = f.std
         out.append(
             f"<b>facet in wedge {f.wedge}</b><br>"
-            f"range {f.distance_m:.3f} &plusmn; {s.get('distance_m', 0.0):.3f} m<br>"
-            f"height {f.height_m:.3f} &plusmn; {s.get('height_m', 0.0):.3f} m<br>"
-            f"albedo {f.albedo:.3g} &plusmn; {s.get('albedo', 0.0):.2g}<br>"
-            f"orientation {math.degrees(f.orientation_rad):.1f} &plusmn; "
+            f"range {f.distance_m:.3f} ± {s.get('distance_m', 0.0):.3f} m<br>"
+            f"height {f.height_m:.3f} ± {s.get('height_m', 0.0):.3f} m<br>"
+            f"albedo {f.albedo:.3g} ± {s.get('albedo', 0.0):.2g}<br>"
+            f"orientation {math.degrees(f.orientation_rad):.1f} ± "
             f"{math.degrees(s.get('orientation_rad', 0.0)):.1f} deg<br>"
             f"existence probability {f.existence_probability:.2f}"
         )
@@ -111,8 +111,8 @@ def scene_figure(result: Reconstruction):
                     color="lightsteelblue",
                     opacity=0.18,
                     hovertemplate=(
-                        f"<b>ceiling</b><br>height {c.height_m:.3f} &plusmn; "
-                        f"{c.height_std_m:.3f} m<br>albedo {c.albedo:.3g} &plusmn; "
+                        f"<b>ceiling</b><br>height {c.height_m:.3f} ± "
+                        f"{c.height_std_m:.3f} m<br>albedo {c.albedo:.3g} ± "
                         f"{c.albedo_std:.2g}<extra></extra>"
                     ),
                     name="ceiling",
