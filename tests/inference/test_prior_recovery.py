@@ -55,11 +55,19 @@ def _reference():
     }
 
 
-def _run(moves, weights, seed=7):
+def _run(moves, weights, seed=7, compiled=None):
     post = tiny_posterior()
     state = post.empty_state(3.0, 2.0)
     return run_chain(
-        post, state, moves, weights, NUM_MOVES, np.random.default_rng(seed), burn_in=2000, thin=THIN
+        post,
+        state,
+        moves,
+        weights,
+        NUM_MOVES,
+        np.random.default_rng(seed),
+        burn_in=2000,
+        thin=THIN,
+        compiled=compiled,
     )
 
 
@@ -86,10 +94,11 @@ def reference():
 
 
 @pytest.mark.slow
-def test_sampler_recovers_the_prior(reference):
+@pytest.mark.parametrize("compiled", [False, True], ids=["python-loop", "compiled-loop"])
+def test_sampler_recovers_the_prior(reference, compiled):
     post = tiny_posterior()
     moves, weights = default_moves(post)
-    res = _run(moves, weights)
+    res = _run(moves, weights, compiled=compiled)
     z = _z_scores(res, reference)
     bad = {k: round(v, 2) for k, v in z.items() if v > Z_LIMIT}
     assert not bad, f"prior not recovered: {bad} (all z: {z})"
@@ -112,6 +121,36 @@ def test_sampler_recovers_the_prior(reference):
     assert ks.pvalue > 1e-4, ks
 
 
+def test_compiled_and_python_loops_are_the_same_chain():
+    """Both drivers call the same kernels with the same random stream: same chain."""
+    post = tiny_posterior()
+    moves, weights = default_moves(post)
+    a = run_chain(
+        post,
+        post.empty_state(3.0, 2.0),
+        moves,
+        weights,
+        3000,
+        np.random.default_rng(3),
+        burn_in=100,
+        thin=50,
+        compiled=False,
+    )
+    b = run_chain(
+        post,
+        post.empty_state(3.0, 2.0),
+        moves,
+        weights,
+        3000,
+        np.random.default_rng(3),
+        burn_in=100,
+        thin=50,
+        compiled=True,
+    )
+    assert a.acceptance == b.acceptance
+    assert a.map_log_posterior == pytest.approx(b.map_log_posterior, rel=1e-12)
+
+
 class _WrongBirth(BirthDeath):
     """A birth/death move whose ratio is off by log(1.5): detailed balance broken."""
 
@@ -128,6 +167,6 @@ def test_negative_control_wrong_ratio_fails(reference):
     post = tiny_posterior()
     moves, weights = default_moves(post)
     moves[0] = _WrongBirth(post)
-    res = _run(moves, weights)
+    res = _run(moves, weights)  # a Move subclass the compiled loop does not know: Python loop
     z = _z_scores(res, reference)
     assert z["num_facets"] > Z_LIMIT, z

@@ -1,5 +1,136 @@
-"""``erti reconstruct``: not implemented yet."""
+"""``erti reconstruct INPUT -o OUT.json``: the hidden room from a measurement."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from erti.errors import ErtiError
 
 
 def register(subparsers) -> None:
-    """Add the ``reconstruct`` subcommand (placeholder until implemented)."""
+    """Add the ``reconstruct`` subcommand."""
+    p = subparsers.add_parser(
+        "reconstruct",
+        help="reconstruct the hidden room (reversible-jump MCMC) and write it as JSON",
+        description=(
+            "Reconstruct a 2.5D map of the hidden room (vertical facets per wedge and the "
+            "ceiling, with posterior uncertainty) from an ERTI measurement: a 2020 .mat file, "
+            "erti HDF5 or simulator output."
+        ),
+    )
+    p.add_argument("input", metavar="INPUT", help="measurement file (.mat or .h5)")
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT.json",
+        help="result file (default: INPUT's name with .erti.json, here)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=None,
+        help="moves per wedge per resolution level (default 3000)",
+    )
+    p.add_argument(
+        "--chains", type=int, default=None, help="independent chains, run in parallel (default 2)"
+    )
+    p.add_argument(
+        "--config", metavar="FILE", help="YAML/TOML file of settings (see docs/reconstruction.md)"
+    )
+    p.add_argument(
+        "--spot-span-rad",
+        type=float,
+        default=None,
+        help="angular span of the spots for files that do not store angles",
+    )
+    p.add_argument("--samples", metavar="OUT.h5", help="also keep the posterior samples")
+    p.add_argument("--report", metavar="REPORT.html", help="also write the HTML report")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run)
+
+
+def _progress_bar(enabled: bool):
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=1,
+        unit="move",
+        unit_scale=True,
+        desc="sampling",
+        file=sys.stderr,
+        leave=False,
+        dynamic_ncols=True,
+    )
+
+    def update(done: int, total: int) -> None:
+        if bar.total != total:
+            bar.total = total
+        bar.n = done
+        bar.refresh()
+
+    return update, bar.close
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handle ``erti reconstruct``; returns the exit status."""
+    from erti.inference.run import reconstruct
+    from erti.inference.settings import ReconstructionSettings, load_settings
+    from erti.io.read import read_measurement
+
+    settings = load_settings(args.config) if args.config else ReconstructionSettings()
+    changes = {}
+    if args.iterations is not None:
+        changes["iterations"] = args.iterations
+    if args.chains is not None:
+        changes["chains"] = args.chains
+    if changes:
+        settings = ReconstructionSettings.from_mapping(
+            {**{k: v for k, v in settings.to_dict().items()}, **changes}, source="command line"
+        )
+    output = Path(args.output) if args.output else Path(Path(args.input).stem + ".erti.json")
+    for path in (output, args.samples, args.report):
+        if path is not None and not Path(path).parent.resolve().is_dir():
+            raise ErtiError(f"{path}: output folder {Path(path).parent} does not exist")
+
+    meas = read_measurement(args.input, spot_span_rad=args.spot_span_rad)
+    update, close = _progress_bar(not args.quiet and sys.stderr.isatty())
+    try:
+        result = reconstruct(
+            meas, settings, seed=args.seed, progress=update, samples_path=args.samples
+        )
+    finally:
+        close()
+    result.save_json(output)
+    if args.report:
+        from erti.report import write_report
+
+        write_report(result, meas, args.report)
+    _summary(result, output, args)
+    return 0
+
+
+def _summary(result, output: Path, args) -> None:
+    c = result.ceiling
+    rhat = result.diagnostics.get("rhat", {})
+    worst = max((v for v in rhat.values() if v == v), default=float("nan"))
+    sure = sum(1 for f in result.facets if f.existence_probability >= 0.9)
+    print(f"input:    {result.input}  ({len(result.wedges)} wedges)")
+    print(f"facets:   {len(result.facets)} ({sure} with existence probability >= 0.9)")
+    if c is not None:
+        print(f"ceiling:  {c.height_m:.2f} +- {c.height_std_m:.2f} m, albedo {c.albedo:.2f}")
+    print(
+        f"runtime:  {result.runtime_s:.1f} s, {result.settings.get('chains')} chains x "
+        f"{result.settings.get('iterations')} moves per wedge per level"
+    )
+    agree = "good" if worst < 1.1 else ("fair" if worst < 1.3 else "poor")
+    print(f"chains:   max split R-hat {worst:.2f} ({agree} agreement)")
+    print(f"output:   {output}")
+    if args.samples:
+        print(f"samples:  {args.samples}")
+    if args.report:
+        print(f"report:   {args.report}")

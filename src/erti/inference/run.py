@@ -195,6 +195,7 @@ def reconstruct(
     *,
     seed: int | None = 0,
     progress: Callable[[int, int], None] | None = None,
+    samples_path: str | os.PathLike | None = None,
 ) -> Reconstruction:
     """Reconstruct the hidden room from an ERTI measurement.
 
@@ -208,6 +209,9 @@ def reconstruct(
     progress : callable, optional
         ``progress(done_moves, total_moves)``, called from the main process about
         ten times a second while the chains run.
+    samples_path : path-like, optional
+        Also write the fine level's posterior samples there (HDF5, see
+        :mod:`erti.inference.samples`).
 
     Returns
     -------
@@ -272,6 +276,10 @@ def reconstruct(
     post = build_posterior(fine_data, s)
     fine_chains = [o["levels"][-1] for o in outs]
     best, state, stats = _summary_level(post, fine_chains, s)
+    if samples_path is not None:
+        from erti.inference.samples import write_samples
+
+        write_samples(samples_path, fine_chains, post, wedge_offset=offset)
     runtime = time.perf_counter() - t_start
     return _result(
         measurement,

@@ -65,6 +65,7 @@ def run_chain(
     burn_in: int = 0,
     thin: int = 1,
     progress: Callable[[int], None] | None = None,
+    compiled: bool | None = None,
 ) -> ChainResult:
     """Run ``num_moves`` reversible-jump moves from ``state``.
 
@@ -83,11 +84,22 @@ def run_chain(
         Record one sample every ``thin`` moves after burn-in.
     progress : callable, optional
         Called with the number of moves done, every 1000 moves.
+    compiled : bool, optional
+        Run the loop in compiled code (:mod:`erti.inference.compiled`); possible when
+        every move is one of the built-in classes (at most one of each) and the
+        likelihood is Gaussian. ``None``: whenever possible.
 
     Returns
     -------
     ChainResult
     """
+    plan = _compiled_plan(posterior, moves, weights)
+    if compiled is None:
+        compiled = plan is not None
+    if compiled:
+        if plan is None:
+            raise ValueError("these moves or this likelihood have no compiled loop")
+        return _run_compiled(posterior, state, plan, num_moves, rng, burn_in, thin, progress)
     w = np.asarray(weights, dtype=float)
     cum = list(np.cumsum(w / w.sum()))
     cum[-1] = 1.0
@@ -134,6 +146,131 @@ def run_chain(
         map_state, map_lp = state, lp
     return ChainResult(
         final=state,
+        map_state=map_state,
+        map_log_posterior=map_lp,
+        trace_log_posterior=np.asarray(tr_lp),
+        trace_num_facets=np.asarray(tr_n),
+        trace_ceiling=np.asarray(tr_c).reshape(-1, 2),
+        samples=samples,
+        acceptance=acceptance,
+    )
+
+
+_ORDER = ("birth_death", "dilate_erode", "shift", "mark", "ceiling")
+
+
+def _compiled_plan(posterior: Posterior, moves: Sequence[Move], weights: Sequence[float]):
+    """Parameters of the compiled loop for these moves, or None if it cannot run them."""
+    from erti.inference.moves import BirthDeath, CeilingMove, DilateErode, Mark, Shift
+
+    if posterior.likelihood != "gaussian":
+        return None
+    kinds = {BirthDeath: 0, DilateErode: 1, Shift: 2, Mark: 3, CeilingMove: 4}
+    w = np.zeros(5)
+    args = np.array([0.0, 1.0, 0.1, 0.0, 0.01])
+    cdf = None
+    for move, weight in zip(moves, weights, strict=True):
+        j = kinds.get(type(move))
+        if j is None or w[j] > 0:
+            return None
+        w[j] = weight
+        if j == 0:
+            cdf = move.cdf
+        elif j == 1:
+            args[0] = move.D
+        elif j == 2:
+            args[1] = move.std
+        elif j == 3:
+            args[2], args[3] = move.step, move.flip
+        else:
+            args[4] = move.step
+    if w.sum() <= 0:
+        return None
+    if cdf is None:
+        cdf = np.ones((posterior.data.num_wedges, posterior.data.num_cells))
+    cum = np.cumsum(w / w.sum())
+    cum[-1] = 1.0
+    return cum, args, np.ascontiguousarray(cdf)
+
+
+def _run_compiled(posterior, state, plan, num_moves, rng, burn_in, thin, progress):
+    from erti.inference.compiled import run_segment
+    from erti.inference.moves._kernels import KINDS
+
+    cum, args, cdf = plan
+    F, n, loglik = state.F.copy(), state.n.copy(), state.loglik.copy()
+    lp = posterior.log_posterior(state)
+    scalars = np.array([state.ceiling_height_m, state.ceiling_albedo, state.log_prior, lp])
+    map_F, map_n, map_ll = F.copy(), n.copy(), loglik.copy()
+    map_scalars = scalars.copy()
+    map_scalars[3] = -np.inf
+    accept = np.zeros((len(KINDS), 2), np.int64)
+    ceiling_prior = np.asarray(posterior.ceiling_prior, dtype=float)
+    d, p = posterior.data, posterior.prior
+
+    def segment(count: int, track: bool) -> None:
+        run_segment(
+            F,
+            n,
+            loglik,
+            scalars,
+            map_F,
+            map_n,
+            map_ll,
+            map_scalars,
+            d,
+            p,
+            cdf,
+            cum,
+            args,
+            ceiling_prior,
+            count,
+            track,
+            posterior.use_likelihood,
+            rng,
+            accept,
+        )
+
+    done = 0
+    while done < min(burn_in, num_moves):
+        count = min(1000, burn_in - done)
+        segment(count, False)
+        done += count
+        if progress is not None:
+            progress(done)
+    tr_lp, tr_n, tr_c, samples = [], [], [], []
+    reported = done
+    while done < num_moves:
+        count = min(thin, num_moves - done)
+        segment(count, True)
+        done += count
+        tr_lp.append(float(scalars[3]))
+        tr_n.append(int(n.sum()))
+        tr_c.append((float(scalars[0]), float(scalars[1])))
+        idx = np.repeat(np.arange(n.shape[0]), n)
+        samples.append((idx, np.concatenate([F[k, : n[k]] for k in range(n.shape[0])])))
+        if progress is not None and done - reported >= 1000:
+            progress(done)
+            reported = done
+
+    def as_state(F_, n_, ll_, sc) -> State:
+        return State(
+            F=F_.copy(),
+            n=n_.copy(),
+            ceiling_height_m=float(sc[0]),
+            ceiling_albedo=float(sc[1]),
+            loglik=ll_.copy(),
+            log_prior=float(sc[2]),
+        )
+
+    final = as_state(F, n, loglik, scalars)
+    if map_scalars[3] == -np.inf:
+        map_state, map_lp = final, float(scalars[3])
+    else:
+        map_state, map_lp = as_state(map_F, map_n, map_ll, map_scalars), float(map_scalars[3])
+    acceptance = {KINDS[i]: [int(a), int(t)] for i, (a, t) in enumerate(accept) if t > 0}
+    return ChainResult(
+        final=final,
         map_state=map_state,
         map_log_posterior=map_lp,
         trace_log_posterior=np.asarray(tr_lp),

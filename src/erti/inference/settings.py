@@ -128,8 +128,8 @@ class ReconstructionSettings:
             "birth_death": 0.2,
             "dilate_erode": 0.15,
             "shift": 0.25,
-            "mark": 0.38,
-            "ceiling": 0.02,
+            "mark": 0.395,
+            "ceiling": 0.005,
         }
     )
     thin: int = 2

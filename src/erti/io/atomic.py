@@ -45,6 +45,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         raise ErtiError(f"{path}: cannot write to {folder}: {exc.strerror}") from None
     os.close(fd)
     tmp_path = Path(tmp)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp's 0600 would make outputs private
     try:
         yield tmp_path
         os.replace(tmp_path, path)

@@ -7,10 +7,9 @@ enters the ratio.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from erti.inference.moves._kernels import KINDS, ceiling_kernel
 from erti.inference.moves.base import Move, Proposal
 from erti.inference.state import State
 
@@ -24,9 +23,11 @@ class CeilingMove(Move):
 
     def __init__(self, step_std: float) -> None:
         self.step = float(step_std)
+        self._out = np.zeros((1, 4))
 
     def propose(self, state: State, rng: np.random.Generator) -> Proposal | None:
-        dh, da = self.step * rng.standard_normal(2)
-        h = state.ceiling_height_m * math.exp(dh)
-        a = state.ceiling_albedo * math.exp(da)
-        return Proposal(-1, None, (h, a), float(dh + da), "ceiling")
+        _, _, log_ratio, kind = ceiling_kernel(
+            state.ceiling_height_m, state.ceiling_albedo, self.step, rng, self._out
+        )
+        h, a = float(self._out[0, 0]), float(self._out[0, 1])
+        return Proposal(-1, None, (h, a), float(log_ratio), KINDS[kind])

@@ -16,14 +16,11 @@ Jacobian 1 (marks drawn directly in transformed coordinates).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from erti.inference.moves._kernels import dilate_log_density, erodable_count, erodable_index
+from erti.inference.moves._kernels import KINDS, NOT_APPLICABLE, dilate_erode_kernel
 from erti.inference.moves.base import Move, Proposal
 from erti.inference.posterior import Posterior
-from erti.inference.prior import _carry_orientation
 from erti.inference.state import State
 
 __all__ = ["DilateErode"]
@@ -37,43 +34,24 @@ class DilateErode(Move):
     def __init__(self, posterior: Posterior, offset_cells: int) -> None:
         self.post = posterior
         self.D = max(int(offset_cells), 0)
-        self._sd = np.ascontiguousarray(posterior.prior.mark_step_std, dtype=float)
+        self.sd = np.ascontiguousarray(posterior.prior.mark_step_std, dtype=float)
+        self._out = np.zeros((posterior.capacity + 1, 4))
+        self._tmpF = np.zeros((posterior.data.num_wedges, posterior.capacity, 4))
+        self._tmpn = np.zeros(posterior.data.num_wedges, np.int64)
 
     def propose(self, state: State, rng: np.random.Generator) -> Proposal | None:
-        L = self.post.data.num_wedges
-        N = state.num_facets
-        if L < 2 or N == 0:
-            return None
-        p = self.post.prior
-        if rng.random() < 0.5:  # dilate
-            kp, ip = state.locate(int(rng.integers(N)))
-            parent = state.F[kp, ip]
-            sides = [s for s in (kp - 1, kp + 1) if 0 <= s < L]
-            k = sides[int(rng.integers(len(sides)))]
-            t = parent[0] + float(rng.integers(-self.D, self.D + 1))
-            if not 0 <= t <= self.post.data.num_cells - 1:
-                return None
-            o_mean = _carry_orientation(
-                parent[3], p.bisectors_rad[kp], p.bisectors_rad[k], p.orientation_max_rad
-            )
-            mean = np.array([parent[1], parent[2], o_mean])
-            marks = mean + self._sd * rng.standard_normal(3)
-            row = np.array([t, marks[0], marks[1], marks[2]])
-            rows = np.vstack([state.wedge_rows(k), row])
-            log_q = dilate_log_density(
-                state.F, state.n, k, row, self.D, self._sd, p.bisectors_rad, p.orientation_max_rad
-            )
-            new = state.with_wedge(k, rows, 0.0, 0.0)
-            E_new = erodable_count(new.F, new.n, self.D)
-            return Proposal(k, rows, None, -math.log(E_new) - log_q, "dilate")
-        E = erodable_count(state.F, state.n, self.D)
-        if E == 0:
-            return None
-        k, i = erodable_index(state.F, state.n, self.D, int(rng.integers(E)))
-        row = state.F[k, i].copy()
-        rows = np.delete(state.wedge_rows(k), i, axis=0)
-        new = state.with_wedge(k, rows, 0.0, 0.0)
-        log_q = dilate_log_density(
-            new.F, new.n, k, row, self.D, self._sd, p.bisectors_rad, p.orientation_max_rad
+        k, m, log_ratio, kind = dilate_erode_kernel(
+            state.F,
+            state.n,
+            self.post.prior,
+            self.D,
+            self.sd,
+            self.post.data.num_cells,
+            rng,
+            self._out,
+            self._tmpF,
+            self._tmpn,
         )
-        return Proposal(k, rows, None, log_q + math.log(E), "erode")
+        if k == NOT_APPLICABLE:
+            return None
+        return Proposal(int(k), self._out[:m].copy(), None, float(log_ratio), KINDS[kind])

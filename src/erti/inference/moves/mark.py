@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from erti.inference.moves._kernels import KINDS, NOT_APPLICABLE, mark_kernel
 from erti.inference.moves.base import Move, Proposal
 from erti.inference.state import State
 
@@ -21,19 +22,15 @@ class Mark(Move):
 
     name = "mark"
 
-    def __init__(self, step_std: float, flip_probability: float = 0.1) -> None:
+    def __init__(self, step_std: float, flip_probability: float = 0.1, capacity: int = 32) -> None:
         self.step = float(step_std)
         self.flip = float(flip_probability)
+        self._out = np.zeros((capacity + 1, 4))
 
     def propose(self, state: State, rng: np.random.Generator) -> Proposal | None:
-        N = state.num_facets
-        if N == 0:
+        if self._out.shape[0] < state.F.shape[1] + 1:
+            self._out = np.zeros((state.F.shape[1] + 1, 4))
+        k, m, log_ratio, kind = mark_kernel(state.F, state.n, self.step, self.flip, rng, self._out)
+        if k == NOT_APPLICABLE:
             return None
-        k, i = state.locate(int(rng.integers(N)))
-        rows = state.wedge_rows(k).copy()
-        if rng.random() < self.flip:
-            rows[i, 3] = -rows[i, 3]
-            return Proposal(k, rows, None, 0.0, "flip")
-        c = 1 + int(rng.integers(3))
-        rows[i, c] += self.step * rng.standard_normal()
-        return Proposal(k, rows, None, 0.0, ("albedo", "height", "orientation")[c - 1])
+        return Proposal(int(k), self._out[:m].copy(), None, float(log_ratio), KINDS[kind])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from erti.inference.moves._kernels import KINDS, NOT_APPLICABLE, shift_kernel
 from erti.inference.moves.base import Move, Proposal
 from erti.inference.posterior import Posterior
 from erti.inference.state import State
@@ -19,18 +20,12 @@ class Shift(Move):
     def __init__(self, posterior: Posterior, std_cells: float) -> None:
         self.post = posterior
         self.std = float(std_cells)
+        self._out = np.zeros((posterior.capacity + 1, 4))
 
     def propose(self, state: State, rng: np.random.Generator) -> Proposal | None:
-        N = state.num_facets
-        if N == 0:
+        k, m, log_ratio, kind = shift_kernel(
+            state.F, state.n, self.std, self.post.data.num_cells, rng, self._out
+        )
+        if k == NOT_APPLICABLE:
             return None
-        k, i = state.locate(int(rng.integers(N)))
-        step = float(np.rint(self.std * rng.standard_normal()))
-        if step == 0.0:
-            step = 1.0 if rng.random() < 0.5 else -1.0
-        t = state.F[k, i, 0] + step
-        if not 0 <= t <= self.post.data.num_cells - 1:
-            return None
-        rows = state.wedge_rows(k).copy()
-        rows[i, 0] = t
-        return Proposal(k, rows, None, 0.0, "shift")
+        return Proposal(int(k), self._out[:m].copy(), None, float(log_ratio), KINDS[kind])
