@@ -83,14 +83,17 @@ class FacetEstimate:
     wedge : int
         Wedge index.
     distance_m : float
-        Distance from the edge base to the facet's nearest point in its wedge (m).
+        Distance from the edge base to the facet's nearest point in its wedge (m):
+        posterior mean over the samples that contain the facet.
     height_m : float
-        Height of its top edge (m).
+        Height of its top edge (m), posterior mean (capped at the ceiling).
     albedo : float
-        Albedo relative to the data scale ``model["gain"]``.
+        Albedo relative to the data scale ``model["gain"]``, posterior mean.
     orientation_rad : float
         Signed rotation of the facet normal from the wedge bisector (rad); positive is
         counter-clockwise (nearer end towards ``theta_max``). See :mod:`erti.geometry`.
+        Its magnitude is the posterior mean of ``|orientation|``, its sign the MAP's
+        (a lone facet's transient does not depend on the sign).
     p0, p1 : tuple of float
         Floor end points (x, y) in metres on the wedge's rays at theta_min and theta_max.
     existence_probability : float
@@ -98,9 +101,9 @@ class FacetEstimate:
     std : dict
         Posterior standard deviations of ``distance_m``, ``height_m``, ``albedo``,
         ``orientation_rad``.
-    mean : dict
-        Posterior means of the same four quantities (over the posterior samples that
-        contain this facet).
+    map : dict
+        The same four quantities in the MAP sample (the highest-posterior configuration
+        after burn-in, which decides which facets exist).
     """
 
     wedge: int
@@ -112,7 +115,7 @@ class FacetEstimate:
     p1: tuple[float, float]
     existence_probability: float = 1.0
     std: dict[str, float] = field(default_factory=lambda: dict.fromkeys(_STD_KEYS, 0.0))
-    mean: dict[str, float] = field(default_factory=dict)
+    map: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -163,7 +166,7 @@ class Reconstruction:
                     "p1": list(f.p1),
                     "existence_probability": f.existence_probability,
                     "std": {k: f.std.get(k, 0.0) for k in _STD_KEYS},
-                    "mean": {k: f.mean[k] for k in _STD_KEYS if k in f.mean},
+                    "map": {k: f.map[k] for k in _STD_KEYS if k in f.map},
                 }
                 for f in self.facets
             ],
@@ -212,9 +215,7 @@ class Reconstruction:
                     p1=(_finite(f["p1"][0]), _finite(f["p1"][1])),
                     existence_probability=_finite(f.get("existence_probability", 1.0)),
                     std={k: _finite(f.get("std", {}).get(k, 0.0)) for k in _STD_KEYS},
-                    mean={
-                        k: _finite(v) for k, v in (f.get("mean") or {}).items() if k in _STD_KEYS
-                    },
+                    map={k: _finite(v) for k, v in (f.get("map") or {}).items() if k in _STD_KEYS},
                 )
                 for f in d["facets"]
             )

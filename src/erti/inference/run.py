@@ -314,7 +314,7 @@ def _result(
     keys = ("distance_m", "height_m", "albedo", "orientation_rad")
     for f in stats:
         k = f["wedge"]
-        dist, height, albedo, phi = (float(x) for x in f["map"])
+        dist, height, albedo, phi = (float(x) for x in f["mean"])
         lo, hi = d.wedge_edges_rad[k]
         p0, p1 = facet_endpoints(dist, phi, float(lo), float(hi))
         facets.append(
@@ -328,7 +328,7 @@ def _result(
                 p1=(float(p1[0]), float(p1[1])),
                 existence_probability=float(f["existence"]),
                 std={key: float(v) for key, v in zip(keys, f["std"], strict=True)},
-                mean={key: float(v) for key, v in zip(keys, f["mean"], strict=True)},
+                map={key: float(v) for key, v in zip(keys, f["map"], strict=True)},
             )
         )
     ceil = np.concatenate([c.trace_ceiling for c in chains])

@@ -154,9 +154,9 @@ class ReconstructionSettings:
     log_height_mean: float = 0.0
     log_height_std: float = 1.0
     log_height_step_std: float = 0.3
-    orientation_max_rad: float = math.pi / 3
-    orientation_std: float = 1.0
-    orientation_step_std: float = 0.5
+    orientation_max_rad: float = 1.3
+    orientation_std: float = 0.5
+    orientation_step_std: float = 0.15
     ceiling_height_shape: float = 4.0
     ceiling_height_scale_m: float = 1.0
     ceiling_albedo_shape: float = 2.0

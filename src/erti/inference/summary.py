@@ -103,8 +103,10 @@ def facet_statistics(
     -------
     list of dict
         One per facet, in wedge order: ``wedge``, ``map`` (physical row), ``mean``,
-        ``std`` (arrays of 4: distance, height, albedo, orientation), ``existence``,
-        ``sign_fraction`` (fraction of matched samples with positive orientation).
+        ``std`` (arrays of 4: distance, height, albedo, orientation; for the orientation
+        the mean and std are of its magnitude, the mean carrying the MAP's sign),
+        ``existence``, ``sign_fraction`` (fraction of matched samples with positive
+        orientation).
     """
     samples = [s for ch in chains for s in ch.samples]
     ceil_h = np.concatenate([ch.trace_ceiling[:, 0] for ch in chains]) if chains else []
@@ -127,8 +129,10 @@ def facet_statistics(
                     matched.append(physical_rows(cand[j], post, h)[0])
             if matched:
                 m = np.array(matched)
+                m[:, 3] = np.abs(m[:, 3])  # the sign is decided below, from the MAP
                 mean, std = m.mean(axis=0), m.std(axis=0)
-                sign = float(np.mean(m[:, 3] > 0))
+                sign = float(np.mean(np.array(matched)[:, 3] > 0))
+                mean[3] = mean[3] if phys[i, 3] >= 0 else -mean[3]
             else:
                 mean, std, sign = phys[i].copy(), np.zeros(4), float(phys[i, 3] > 0)
             out.append(
