@@ -18,7 +18,8 @@ import time
 import numba
 import numpy as np
 
-from erti.forward import gaussian_irf, gaussian_loglik, model_into, work_size
+from erti.forward import gaussian_loglik, model_into, work_size
+from erti.irf import gaussian_irf
 
 NUM_BINS = 781
 BIN_WIDTH_S = 64e-12

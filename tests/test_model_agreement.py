@@ -17,7 +17,8 @@ import pytest
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.forward import wedge_transient
 from erti.geometry import facet_endpoints
-from erti.render import gaussian_irf, render_azimuth_range
+from erti.irf import gaussian_irf
+from erti.render import render_azimuth_range
 from erti.scene import Ceiling, Scene, Wall
 
 #: Wedge 22 of the 45-spot 2020 layout (geometric), and a wide wedge that stresses

@@ -10,10 +10,10 @@ from scipy.integrate import dblquad
 
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
+from erti.irf import gaussian_irf
 from erti.measurement import default_spot_angles_rad
 from erti.render import (
     apply_irf,
-    gaussian_irf,
     render_azimuth_range,
     render_spot_histograms,
     render_wedges,
@@ -190,21 +190,6 @@ def test_jittered_patches_agree_with_midpoints():
     b = total(scene, rng=1)
     assert b == pytest.approx(a, rel=1e-3)
     assert b != a
-
-
-def test_gaussian_irf_shape_and_width():
-    fwhm, bw = 1.0e-10, 16e-12
-    irf = gaussian_irf(fwhm, bw)
-    sigma_bins = fwhm / (2 * math.sqrt(2 * math.log(2))) / bw
-    assert irf.size % 2 == 1
-    assert irf.sum() == pytest.approx(1.0, abs=1e-12)
-    np.testing.assert_allclose(irf, irf[::-1], atol=1e-15)
-    assert irf.size // 2 >= 4 * sigma_bins
-    t = np.arange(irf.size) - irf.size // 2
-    # bin-integrated Gaussian: variance sigma^2 + 1/12 (in bins^2)
-    assert (irf * t**2).sum() == pytest.approx(sigma_bins**2 + 1 / 12, rel=1e-3)
-    with pytest.raises(ErtiError):
-        gaussian_irf(-1.0, bw)
 
 
 def test_apply_irf_is_centred_and_keeps_the_total():

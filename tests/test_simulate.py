@@ -10,9 +10,10 @@ import pytest
 
 from erti.errors import ErtiError
 from erti.io.read import read_measurement
+from erti.irf import gaussian_irf
 from erti.measurement import default_spot_angles_rad
 from erti.preprocess import difference, wedge_snr
-from erti.render import apply_irf, gaussian_irf, render_spot_histograms
+from erti.render import apply_irf, render_spot_histograms
 from erti.scene import Scene, Wall
 from erti.simulate import (
     Acquisition,

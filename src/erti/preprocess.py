@@ -17,6 +17,7 @@ import numpy as np
 
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
+from erti.irf import rebin_irf
 from erti.measurement import Measurement
 
 __all__ = [
@@ -50,38 +51,6 @@ def _positive_int(value: int, name: str) -> int:
     return int(value)
 
 
-def rebin_irf(irf: np.ndarray, factor: int) -> np.ndarray:
-    """Resample an instrument response onto bins ``factor`` times wider.
-
-    The IRF's cumulative distribution (piecewise linear across each old bin) is
-    evaluated at the new bin edges ``(j - 1/2) * factor`` old bins from time zero, so
-    the new samples are the probability mass of each new bin, still centred on time
-    zero.
-
-    Parameters
-    ----------
-    irf : ndarray of shape (n,)
-        Odd length, time zero at the centre sample, non-negative.
-    factor : int
-        Rebinning factor, >= 1.
-
-    Returns
-    -------
-    ndarray of shape (2 m + 1,)
-        Odd length, centred, summing to 1.
-    """
-    irf = np.asarray(irf, dtype=float)
-    factor = _positive_int(factor, "rebin factor")
-    half_old = (irf.size - 1) // 2
-    # Old sample j covers [j - half_old - 1/2, j - half_old + 1/2] (old bin units).
-    old_edges = np.arange(irf.size + 1) - half_old - 0.5
-    cdf = np.concatenate([[0.0], np.cumsum(irf)])
-    half_new = math.ceil((half_old + 0.5) / factor - 0.5)
-    new_edges = (np.arange(-half_new, half_new + 2) - 0.5) * factor
-    new = np.diff(np.interp(new_edges, old_edges, cdf))
-    return new / new.sum()
-
-
 def rebin_time(meas: Measurement, factor: int) -> Measurement:
     """Sum groups of ``factor`` adjacent time bins.
 
@@ -95,7 +64,7 @@ def rebin_time(meas: Measurement, factor: int) -> Measurement:
     -------
     Measurement
         ``num_bins // factor`` bins of width ``factor * bin_width_s``; ``first_bin_s``
-        unchanged; IRF resampled with :func:`rebin_irf`.
+        unchanged; IRF resampled with :func:`erti.irf.rebin_irf`.
     """
     factor = _positive_int(factor, "time rebin factor")
     num_new = meas.num_bins // factor

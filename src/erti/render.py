@@ -3,6 +3,8 @@
 This module is the *independent check* of the closed-form forward model and the light
 source of the simulator. It shares no code and no formula with :mod:`erti.forward`: every
 surface is cut into small patches and the transient is the sum of their contributions.
+(Both take their instrument response from :mod:`erti.irf`; it is not part of the light
+transport under check.)
 
 Radiometry (erti-model.md section 3, confocal Lambertian): a visible patch of area ``dA``
 at distance ``R`` from the origin, height ``z``, whose normal makes cosine ``cos_s`` with
@@ -49,7 +51,6 @@ __all__ = [
     "DEFAULT_PATCH_SIZE_M",
     "DEFAULT_VISIBILITY_SAMPLES",
     "apply_irf",
-    "gaussian_irf",
     "render_azimuth_range",
     "render_spot_histograms",
     "render_wedges",
@@ -89,38 +90,7 @@ class _Patches:
         return _Patches(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
 
 
-# --- the instrument response ----------------------------------------------------------
-def gaussian_irf(fwhm_s: float, bin_width_s: float) -> np.ndarray:
-    """A Gaussian instrument response integrated over histogram bins.
-
-    Parameters
-    ----------
-    fwhm_s : float
-        Full width at half maximum (s), > 0.
-    bin_width_s : float
-        Histogram bin width (s), > 0.
-
-    Returns
-    -------
-    ndarray of shape (2 * half + 1,)
-        Bin ``i`` holds the Gaussian's mass over ``[(i - half - 1/2), (i - half + 1/2)]``
-        bin widths, with ``half = ceil(4 sigma / bin_width_s)``; time zero at the centre
-        sample; sums to 1.
-    """
-    if not (math.isfinite(fwhm_s) and fwhm_s > 0):
-        raise ErtiError(f"irf fwhm must be a positive number of seconds, got {fwhm_s}")
-    if not (math.isfinite(bin_width_s) and bin_width_s > 0):
-        raise ErtiError(f"bin width must be a positive number of seconds, got {bin_width_s}")
-    from scipy.special import erf
-
-    sigma_bins = fwhm_s / (2.0 * math.sqrt(2.0 * math.log(2.0))) / bin_width_s
-    half = max(1, math.ceil(4.0 * sigma_bins))
-    edges = np.arange(-half - 0.5, half + 1.0, 1.0)
-    cdf = 0.5 * (1.0 + erf(edges / (math.sqrt(2.0) * sigma_bins)))
-    irf = np.diff(cdf)
-    return irf / irf.sum()
-
-
+# --- the instrument response (built by erti.irf.gaussian_irf) -------------------------
 def apply_irf(transients: np.ndarray, irf: np.ndarray | None) -> np.ndarray:
     """Convolve transients along their last axis with a centred instrument response.
 

@@ -34,8 +34,9 @@ from erti.constants import (
     SPEED_OF_LIGHT_M_PER_S,
 )
 from erti.errors import ErtiError
+from erti.irf import gaussian_irf
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
-from erti.render import DEFAULT_PATCH_SIZE_M, gaussian_irf, render_spot_histograms
+from erti.render import DEFAULT_PATCH_SIZE_M, render_spot_histograms
 from erti.scene import Scene
 
 __all__ = [

@@ -21,7 +21,6 @@ from erti.forward import (
     ceiling_transient,
     convolve_irf_into,
     facet_transient,
-    gaussian_irf,
     gaussian_loglik,
     model_into,
     transient_into,
@@ -29,6 +28,7 @@ from erti.forward import (
     work_size,
 )
 from erti.geometry import facet_endpoints
+from erti.irf import gaussian_irf
 
 HALF_C = 0.5 * SPEED_OF_LIGHT_M_PER_S
 WEDGE = (1.25, 1.85)  # wide wedge: rotations and tilted shadows matter
@@ -224,17 +224,6 @@ def test_model_into_applies_irf():
     bare = np.zeros(600)
     transient_into(bare, facets, 2, 3.8, 0.5, G, 0.0, 64e-12, np.zeros(2 * 9))
     np.testing.assert_allclose(out, np.convolve(bare, irf, mode="same"), rtol=1e-10, atol=1e-16)
-
-
-def test_gaussian_irf_moments():
-    irf = gaussian_irf(300e-12, 16e-12)
-    assert irf.size % 2 == 1 and irf.sum() == pytest.approx(1.0)
-    k = (np.arange(irf.size) - irf.size // 2) * 16e-12
-    sigma = math.sqrt(np.sum(irf * k**2))
-    # bin-integrated samples: variance = sigma^2 + dt^2 / 12
-    expected = math.sqrt((300e-12 / 2.3548200450309493) ** 2 + (16e-12) ** 2 / 12)
-    assert sigma == pytest.approx(expected, rel=1e-3)
-    assert np.sum(irf * k) == pytest.approx(0.0, abs=1e-18)
 
 
 def test_gaussian_loglik_matches_numpy():

@@ -10,7 +10,7 @@ import pytest
 import scipy.io
 
 from erti.errors import ErtiError
-from erti.io.mat import gaussian_irf, read_mat
+from erti.io.mat import read_mat
 
 # (file stem, spots, bins, dwell s) from the data README, not from the reader.
 EXPERIMENTAL = [
@@ -95,13 +95,6 @@ def test_reference_reconstruction_is_refused(data_dir):
         ErtiError, match=r"reconstruction result \(point_cloud\), not a measurement"
     ):
         read_mat(data_dir / "reference_out_staircase_30s.mat")
-
-
-def test_gaussian_irf_exact_moments():
-    irf = gaussian_irf(sigma_s=50e-12, bin_width_s=16e-12)
-    assert irf.size % 2 == 1 and irf.sum() == pytest.approx(1.0)
-    assert np.argmax(irf) == irf.size // 2
-    np.testing.assert_allclose(irf, irf[::-1])
 
 
 # --- bad files ------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The closed-form forward model: one wedge's transient from facets and a ceiling.
 
 Python-facing: :func:`wedge_transient`, :func:`facet_transient`,
-:func:`ceiling_transient`, :func:`kernel_inputs`, :func:`gaussian_irf`.
+:func:`ceiling_transient`, :func:`kernel_inputs`; :func:`gaussian_irf` is
+:func:`erti.irf.gaussian_irf`, re-exported for existing callers.
 Numba kernels (for the sampler): :func:`transient_into`, :func:`model_into`,
 :func:`convolve_irf_into`, :func:`gaussian_loglik`, :func:`work_size`.
 The equations are in docs/model.md.
@@ -19,10 +20,10 @@ from erti.forward.model import (
     KernelInputs,
     ceiling_transient,
     facet_transient,
-    gaussian_irf,
     kernel_inputs,
     wedge_transient,
 )
+from erti.irf import gaussian_irf  # re-export (erti.inference.init uses it)
 
 __all__ = [
     "WORK_PER_FACET",

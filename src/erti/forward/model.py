@@ -19,7 +19,6 @@ __all__ = [
     "KernelInputs",
     "ceiling_transient",
     "facet_transient",
-    "gaussian_irf",
     "kernel_inputs",
     "wedge_transient",
 ]
@@ -227,37 +226,3 @@ def ceiling_transient(
         num_bins,
         irf,
     )
-
-
-def gaussian_irf(fwhm_s: float, bin_width_s: float, *, truncate_sigmas: float = 4.0) -> np.ndarray:
-    """A Gaussian instrument response sampled at the bin width (M9).
-
-    Each sample is the Gaussian's integral over its bin (bins centred on time zero), so
-    that a response narrower than a bin is still exact.
-
-    Parameters
-    ----------
-    fwhm_s : float
-        Full width at half maximum (s), > 0.
-    bin_width_s : float
-        Sampling interval (s), > 0.
-    truncate_sigmas : float
-        Half-length of the support in standard deviations.
-
-    Returns
-    -------
-    ndarray of shape (2 m + 1,)
-        Non-negative, summing to 1, time zero at sample ``m``.
-    """
-    from scipy.special import erf
-
-    if not (np.isfinite(fwhm_s) and fwhm_s > 0):
-        raise ErtiError(f"irf fwhm_s must be > 0, got {fwhm_s}")
-    if not (np.isfinite(bin_width_s) and bin_width_s > 0):
-        raise ErtiError(f"bin_width_s must be > 0, got {bin_width_s}")
-    sigma = fwhm_s / (2.0 * math.sqrt(2.0 * math.log(2.0)))
-    m = max(1, int(math.ceil(truncate_sigmas * sigma / bin_width_s)))
-    edges = (np.arange(-m, m + 2) - 0.5) * bin_width_s
-    cdf = 0.5 * (1.0 + erf(edges / (math.sqrt(2.0) * sigma)))
-    samples = np.diff(cdf)
-    return samples / samples.sum()

@@ -51,9 +51,10 @@ import numpy as np
 
 from erti.constants import DEFAULT_SPOT_SPAN_RAD
 from erti.errors import ErtiError
+from erti.irf import fwhm_from_sigma, gaussian_irf
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 
-__all__ = ["gaussian_irf", "read_mat"]
+__all__ = ["read_mat"]
 
 #: Ratio of the synthetic files' ``laser_pulse_width`` to the Gaussian sigma of the
 #: pulse measured in their noiseless ``measurement`` (0.7 ns / 0.14 ns).
@@ -61,35 +62,6 @@ PULSE_WIDTH_PER_SIGMA = 5.0
 
 #: Synthetic files carry no dwell time; this placeholder is used instead (s).
 SYNTHETIC_DWELL_S = 1.0
-
-
-def gaussian_irf(sigma_s: float, bin_width_s: float, num_sigma: float = 4.0) -> np.ndarray:
-    """A Gaussian instrument response sampled on the histogram bins.
-
-    Each sample is the Gaussian's integral over one bin centred on ``j * bin_width_s``
-    (``j = -n .. n``), so the response is exact for any sigma, however small.
-
-    Parameters
-    ----------
-    sigma_s : float
-        Standard deviation (s), > 0.
-    bin_width_s : float
-        Bin width (s), > 0.
-    num_sigma : float
-        Half-length of the support, in sigmas.
-
-    Returns
-    -------
-    ndarray of shape (2 n + 1,)
-        Odd length, time zero at the centre sample, summing to 1.
-    """
-    from scipy.special import erf
-
-    half = max(1, math.ceil(num_sigma * sigma_s / bin_width_s))
-    edges = (np.arange(-half, half + 2) - 0.5) * bin_width_s
-    cdf = 0.5 * (1.0 + erf(edges / (math.sqrt(2.0) * sigma_s)))
-    irf = np.diff(cdf)
-    return irf / irf.sum()
 
 
 def _load(path: Path) -> dict:
@@ -178,11 +150,11 @@ def _synthetic_irf(params, bin_width_s: float, path: Path) -> tuple[np.ndarray |
     sigma_s = width_s / PULSE_WIDTH_PER_SIGMA
     note = (
         f"IRF: Gaussian, sigma = laser_pulse_width / {PULSE_WIDTH_PER_SIGMA:g} = "
-        f"{sigma_s * 1e12:.0f} ps (FWHM {2.3548 * sigma_s * 1e12:.0f} ps), matching the "
+        f"{sigma_s * 1e12:.0f} ps (FWHM {fwhm_from_sigma(sigma_s) * 1e12:.0f} ps), matching the "
         "pulse blur measured in the file's noiseless 'measurement'; the blur is already "
         "in the counts"
     )
-    return gaussian_irf(sigma_s, bin_width_s), note
+    return gaussian_irf(fwhm_from_sigma(sigma_s), bin_width_s), note
 
 
 def read_mat(path: str | os.PathLike, *, spot_span_rad: float | None = None) -> Measurement:

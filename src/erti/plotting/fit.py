@@ -46,13 +46,14 @@ def model_transients(
     """Each wedge's model transient (1/m^2) under ``result.model``'s settings.
 
     Uses ``width_factor`` (default 1) and, if ``irf_fwhm_s`` is set, a Gaussian IRF of
-    that width (:func:`erti.forward.gaussian_irf`).
+    that width (:func:`erti.irf.gaussian_irf`).
 
     Returns
     -------
     ndarray of shape (num_wedges, num_bins)
     """
-    from erti.forward import gaussian_irf, wedge_transient
+    from erti.forward import wedge_transient
+    from erti.irf import gaussian_irf
 
     model = result.model
     width_factor = float(model.get("width_factor") or 1.0)

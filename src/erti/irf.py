@@ -1,0 +1,123 @@
+"""The instrument response (IRF): a Gaussian sampled on the histogram bins, and rebinning.
+
+One definition for the whole package (reader, renderer, simulator, forward model,
+inference). An IRF is a 1D array of odd length ``2 m + 1`` whose centre sample ``m`` is
+time zero, sampled at the histogram's bin width, non-negative and summing to 1; it
+blurs a transient by discrete convolution ('same' alignment).
+
+Gaussian (erti-model.md section 3, "Instrument response"): sample ``j`` (``j = -m .. m``)
+is the Gaussian's probability mass over the bin ``[(j - 1/2) dt, (j + 1/2) dt]``,
+
+    irf[j] = Phi((j + 1/2) dt / sigma) - Phi((j - 1/2) dt / sigma)            (I.1)
+
+renormalised to sum 1 after truncation at ``m = ceil(truncate_sigmas * sigma / dt)``
+(at least 1), where ``Phi`` is the standard normal CDF and
+``sigma = FWHM / (2 sqrt(2 ln 2))``. Being bin-integrated, (I.1) is exact for any
+sigma, however much narrower than a bin; its variance is ``sigma^2 + dt^2 / 12``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from erti.errors import ErtiError
+
+__all__ = ["FWHM_PER_SIGMA", "fwhm_from_sigma", "gaussian_irf", "rebin_irf", "sigma_from_fwhm"]
+
+#: Full width at half maximum of a Gaussian over its standard deviation, 2 sqrt(2 ln 2).
+FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
+
+
+def fwhm_from_sigma(sigma_s: float) -> float:
+    """Full width at half maximum (s) of a Gaussian of standard deviation ``sigma_s`` (s)."""
+    return FWHM_PER_SIGMA * sigma_s
+
+
+def sigma_from_fwhm(fwhm_s: float) -> float:
+    """Standard deviation (s) of a Gaussian of full width at half maximum ``fwhm_s`` (s)."""
+    return fwhm_s / FWHM_PER_SIGMA
+
+
+def _positive_seconds(value: float, name: str) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ErtiError(f"{name} must be a positive number of seconds, got {value!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise ErtiError(f"{name} must be a positive number of seconds, got {value}")
+    return value
+
+
+def gaussian_irf(fwhm_s: float, bin_width_s: float, *, truncate_sigmas: float = 4.0) -> np.ndarray:
+    """A Gaussian instrument response integrated over histogram bins, eq. (I.1).
+
+    Parameters
+    ----------
+    fwhm_s : float
+        Full width at half maximum of the Gaussian (s), > 0.
+    bin_width_s : float
+        Histogram bin width (s), > 0.
+    truncate_sigmas : float
+        Half-length of the support in standard deviations, > 0.
+
+    Returns
+    -------
+    ndarray of shape (2 m + 1,)
+        ``m = max(1, ceil(truncate_sigmas * sigma / bin_width_s))``; non-negative,
+        symmetric, time zero at the centre sample ``m``, summing to 1.
+
+    Raises
+    ------
+    ErtiError
+        A width, bin width or truncation that is not a positive finite number.
+    """
+    from scipy.special import ndtr
+
+    fwhm_s = _positive_seconds(fwhm_s, "irf fwhm_s")
+    bin_width_s = _positive_seconds(bin_width_s, "irf bin_width_s")
+    if not (math.isfinite(truncate_sigmas) and truncate_sigmas > 0):
+        raise ErtiError(f"irf truncate_sigmas must be > 0, got {truncate_sigmas}")
+    sigma_bins = sigma_from_fwhm(fwhm_s) / bin_width_s
+    m = max(1, math.ceil(truncate_sigmas * sigma_bins))
+    # eq. (I.1): bin edges at (j -+ 1/2) bins, j = -m .. m
+    edges = np.arange(-m - 0.5, m + 1.0, 1.0)
+    samples = np.diff(ndtr(edges / sigma_bins))
+    return samples / samples.sum()
+
+
+def rebin_irf(irf: np.ndarray, factor: int) -> np.ndarray:
+    """Resample an instrument response onto bins ``factor`` times wider.
+
+    The IRF's cumulative distribution (piecewise linear across each old bin) is
+    evaluated at the new bin edges ``(j - 1/2) * factor`` old bins from time zero, so
+    the new samples are the probability mass of each new bin, still centred on time
+    zero.
+
+    Parameters
+    ----------
+    irf : ndarray of shape (n,)
+        Odd length, time zero at the centre sample, non-negative.
+    factor : int
+        Rebinning factor, >= 1.
+
+    Returns
+    -------
+    ndarray of shape (2 m + 1,)
+        Odd length, centred, summing to 1.
+    """
+    irf = np.asarray(irf, dtype=float)
+    if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
+        raise ErtiError(f"rebin factor must be a positive integer, got {factor!r}")
+    factor = int(factor)
+    if irf.ndim != 1 or irf.size % 2 != 1:
+        raise ErtiError(f"irf must be a 1D array of odd length, got shape {irf.shape}")
+    half_old = (irf.size - 1) // 2
+    # Old sample j covers [j - half_old - 1/2, j - half_old + 1/2] (old bin units).
+    old_edges = np.arange(irf.size + 1) - half_old - 0.5
+    cdf = np.concatenate([[0.0], np.cumsum(irf)])
+    half_new = math.ceil((half_old + 0.5) / factor - 0.5)
+    new_edges = (np.arange(-half_new, half_new + 2) - 0.5) * factor
+    new = np.diff(np.interp(new_edges, old_edges, cdf))
+    return new / new.sum()
