@@ -21,6 +21,7 @@ SD_STEP = np.array([0.3, 0.2, 0.25])
 PHI_MAX = math.pi / 3
 BISECTORS = np.array([2.6, 2.45, 2.3])
 CEILING_PRIOR = (4.0, 0.8, 2.0, 1.5)
+R0_M, STEP_M = 1.0, 0.1
 
 
 def tiny_posterior() -> Posterior:
@@ -36,6 +37,8 @@ def tiny_posterior() -> Posterior:
         PHI_MAX,
         BISECTORS,
         G,
+        R0_M,
+        STEP_M,
     )
     T = 8
     z = np.zeros((L, T))
@@ -53,8 +56,8 @@ def tiny_posterior() -> Posterior:
         6.4e-11,
         np.zeros(0),
         1.0,
-        1.0,
-        0.1,
+        R0_M,
+        STEP_M,
         G,
         np.full((L, G), -math.log(G)),
     )
@@ -105,8 +108,23 @@ def exact_configurations() -> tuple[list, np.ndarray]:
     return configs, p / p.sum()
 
 
-def _carry(o, b_from, b_to):
-    phi = np.clip(PHI_MAX * np.tanh(o) + b_from - b_to, -0.999 * PHI_MAX, 0.999 * PHI_MAX)
+def _orientation_mean(t_parent, o_parent, b_parent, t_child, b_child):
+    """Transformed orientation the child expects from one parent (written independently).
+
+    Half the parent's own orientation carried over (same absolute normal), half the
+    orientation of the line through the two facets' points on their bisectors, as a
+    complex-number computation.
+    """
+    lim = 0.999 * PHI_MAX
+    carried = PHI_MAX * np.tanh(o_parent) + b_parent - b_child
+    p = (R0_M + STEP_M * t_parent) * np.exp(1j * b_parent)
+    c = (R0_M + STEP_M * t_child) * np.exp(1j * b_child)
+    normal = (c - p) * -1j  # tangent turned by -90 degrees
+    if (normal * np.conj(c)).real < 0:
+        normal = -normal
+    implied = np.angle(normal * np.exp(-1j * b_child))
+    implied = np.clip(implied, -lim, lim)
+    phi = np.clip(0.5 * (carried + implied), -lim, lim)
     return np.arctanh(phi / PHI_MAX)
 
 
@@ -131,7 +149,12 @@ def ancestral_marks(combo, rng) -> list[list[np.ndarray]]:
                     [
                         pm[:, 0].mean(),
                         pm[:, 1].mean(),
-                        _carry(pm[:, 2], BISECTORS[k - 1], BISECTORS[k]).mean(),
+                        np.mean(
+                            [
+                                _orientation_mean(tp, mp[2], BISECTORS[k - 1], t, BISECTORS[k])
+                                for tp, mp in parents
+                            ]
+                        ),
                     ]
                 )
                 row.append(mean + SD_STEP * rng.standard_normal(3))

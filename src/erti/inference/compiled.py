@@ -65,27 +65,7 @@ def _loglik(rows, nk, k, ceil_h, ceil_a, d, phi_max, use_lik, phys, model, work)
 
 @numba.njit(cache=True)
 def _local_prior(F, n, rows, nk, k, p, lo, hi, buf):
-    return _local(
-        F,
-        n,
-        rows,
-        nk,
-        k,
-        p.log_beta,
-        p.eta_per_cell,
-        p.box_half_cells,
-        p.hard_core_cells,
-        p.neighbour_cells,
-        p.mark_mean,
-        p.mark_std,
-        p.mark_step_std,
-        p.bisectors_rad,
-        p.orientation_max_rad,
-        p.num_cells,
-        lo,
-        hi,
-        buf,
-    )
+    return _local(F, n, rows, nk, k, p, lo, hi, buf)
 
 
 @numba.njit(cache=True)

@@ -20,11 +20,12 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
-from erti.forward import gaussian_irf, wedge_transient
+from erti.forward import gaussian_irf, model_into, wedge_transient, work_size
 from erti.inference.posterior import LevelData
 from erti.inference.settings import ReconstructionSettings
 from erti.measurement import Measurement
@@ -71,6 +72,35 @@ def _gate(counts: np.ndarray) -> np.ndarray:
     return total > 1e-3 * float(np.median(positive))
 
 
+@numba.njit(cache=True)
+def _wall_templates(ranges, height_m, half_angle, t0, bw, num_bins, irf, work):
+    """Responses (R, T) of unit-albedo fronto-parallel walls at ``ranges`` (m)."""
+    out = np.zeros((ranges.shape[0], num_bins))
+    facet = np.zeros((1, 4))
+    for i in range(ranges.shape[0]):
+        facet[0, 0] = ranges[i]
+        facet[0, 1] = height_m
+        facet[0, 2] = 1.0
+        facet[0, 3] = 0.0
+        model_into(out[i], facet, 1, 1.0, 0.0, half_angle, t0, bw, irf, work)
+    return out
+
+
+def wall_templates(ranges, height_m, half_angle, t0, bw, num_bins, irf) -> np.ndarray:
+    """ndarray of shape (len(ranges), num_bins): unit-albedo wall responses (1/m^2)."""
+    work = np.zeros(work_size(num_bins, 2))
+    return _wall_templates(
+        np.ascontiguousarray(ranges, dtype=float),
+        float(height_m),
+        float(half_angle),
+        float(t0),
+        float(bw),
+        int(num_bins),
+        irf,
+        work,
+    )
+
+
 def _ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z):
     """Total chi^2 reduction of the best "one full-height wall + ceiling" fit per wedge.
 
@@ -80,29 +110,27 @@ def _ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z):
     ceiling amplitude (counts per unit transient).
     """
     T = y.shape[1]
-    F = np.array(
-        [wedge_transient([[r, z, 1.0, 0.0]], None, half_angle, t0, bw, T, irf) for r in ranges]
-    )
+    F = wall_templates(ranges, z, half_angle, t0, bw, T, irf)
     c = wedge_transient(np.zeros((0, 4)), (z, 1.0), half_angle, t0, bw, T, irf)
-    total, amps = 0.0, []
-    for k in range(y.shape[0]):
-        w = inv_var[k]
-        a = (F * F) @ w
-        b = F @ (c * w)
-        cc = float(c @ (c * w))
-        fy = F @ (y[k] * w)
-        cy = float(c @ (y[k] * w))
-        det = a * cc - b * b
-        safe = np.where(det > 0, det, 1.0)
-        A = (cc * fy - b * cy) / safe
-        C = (a * cy - b * fy) / safe
-        both = (det > 0) & (A > 0) & (C > 0)
-        red = np.where(both, (cc * fy**2 - 2 * b * fy * cy + a * cy**2) / safe, 0.0)
-        single = np.where((a > 0) & (fy > 0), fy**2 / np.where(a > 0, a, 1.0), 0.0)
-        red = np.maximum(red, single)
-        j = int(np.argmax(red))
-        total += float(red[j])
-        amps.append(float(C[j]) if both[j] and red[j] > single[j] else 0.0)
+    # normal equations of every (range, wedge) pair at once: rows = ranges, columns = wedges
+    yw = y * inv_var
+    a = (F * F) @ inv_var.T
+    b = F @ (c * inv_var).T
+    fy = F @ yw.T
+    cc = (c * c) @ inv_var.T
+    cy = yw @ c
+    det = a * cc - b * b
+    safe = np.where(det > 0, det, 1.0)
+    A = (cc * fy - b * cy) / safe
+    C = (a * cy - b * fy) / safe
+    both = (det > 0) & (A > 0) & (C > 0)
+    red = np.where(both, (cc * fy**2 - 2 * b * fy * cy + a * cy**2) / safe, 0.0)
+    single = np.where((a > 0) & (fy > 0), fy**2 / np.where(a > 0, a, 1.0), 0.0)
+    best = np.maximum(red, single)
+    j = np.argmax(best, axis=0)
+    cols = np.arange(y.shape[0])
+    total = float(best[j, cols].sum())
+    amps = np.where(both[j, cols] & (red[j, cols] > single[j, cols]), C[j, cols], 0.0)
     return total, float(np.median(amps))
 
 
@@ -115,13 +143,13 @@ def _fit_ceiling(y, inv_var, half_angle, t0, bw, irf, centres_m, gate_idx, r_min
     (a plain cross-correlation of the summed signal is dominated by the walls).
     """
     lo_i, hi_i = gate_idx[0], gate_idx[-1]
-    ranges = centres_m[lo_i:hi_i:2]
+    ranges = centres_m[lo_i:hi_i:3]
     ranges = ranges[(ranges >= r_min) & (ranges <= r_max)]
     z_lo, z_hi = max(1.2, r_min + 0.2), max(min(6.0, r_max - 0.3), 1.5)
-    coarse = np.arange(z_lo, z_hi + 1e-9, 0.1)
+    coarse = np.arange(z_lo, z_hi + 1e-9, 0.15)
     scores = [_ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z)[0] for z in coarse]
     z0 = float(coarse[int(np.argmax(scores))])
-    fine = np.arange(max(z_lo, z0 - 0.08), min(z_hi, z0 + 0.08) + 1e-9, 0.02)
+    fine = np.arange(max(z_lo, z0 - 0.12), min(z_hi, z0 + 0.12) + 1e-9, 0.02)
     results = [_ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z) for z in fine]
     j = int(np.argmax([r[0] for r in results]))
     return float(fine[j]), max(results[j][1], 0.0)
@@ -213,9 +241,7 @@ def prepare_level(
     tall = 0.95 * ceil_h
     templates = {}
     for g in np.unique(np.round(half, 12)):
-        templates[g] = np.array(
-            [wedge_transient([[r, tall, 1.0, 0.0]], None, g, t0, bw, T, irf) for r in score_r]
-        )
+        templates[g] = wall_templates(score_r, tall, g, t0, bw, T, irf)
     scores = np.zeros((L, score_r.size))
     amps = np.zeros((L, score_r.size))
     for k in range(L):

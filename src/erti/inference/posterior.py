@@ -283,28 +283,7 @@ class Posterior:
 
     def _local_prior(self, state: State, k: int, rows: np.ndarray, nk: int) -> float:
         """:func:`erti.inference.prior.local_log_prior` with this posterior's buffers."""
-        p = self.prior
-        return _local(
-            state.F,
-            state.n,
-            rows,
-            nk,
-            k,
-            p.log_beta,
-            p.eta_per_cell,
-            p.box_half_cells,
-            p.hard_core_cells,
-            p.neighbour_cells,
-            p.mark_mean,
-            p.mark_std,
-            p.mark_step_std,
-            p.bisectors_rad,
-            p.orientation_max_rad,
-            p.num_cells,
-            self._lo,
-            self._hi,
-            self._buf,
-        )
+        return _local(state.F, state.n, rows, nk, k, self.prior, self._lo, self._hi, self._buf)
 
     def evaluate_ceiling(
         self, state: State, height_m: float, albedo: float

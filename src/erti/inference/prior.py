@@ -22,9 +22,11 @@ The log prior of a configuration ``x`` (erti-model.md section 4) is
   density is normalised for every configuration): the parents of facet ``i`` in wedge
   ``k`` are the facets of wedge ``k-1`` within ``neighbour`` cells of its range; with
   parents, each mark is Gaussian about their mean (std ``*_step_std``); without, about
-  the isolated-facet mean (std ``*_std``). For the orientation the parents'
-  orientations are first carried to wedge ``k``'s bisector (a straight wall's normal
-  keeps its absolute direction): ``phi' = phi_p + beta_{k-1} - beta_k``.
+  the isolated-facet mean (std ``*_std``). For the orientation each parent proposes
+  the average of its own orientation carried to wedge ``k``'s bisector (a straight
+  wall's normal keeps its absolute direction, ``phi' = phi_p + beta_{k-1} - beta_k``)
+  and the orientation of the straight wall through the parent and the facet itself
+  (from their ranges): walls' orientations follow the run of their ranges.
 
 Because the mark density integrates to one for every configuration, the distribution
 of the facet configuration itself is the point process above, and the mark marginals
@@ -73,6 +75,9 @@ class PriorParams(NamedTuple):
         Wedge bisector azimuths.
     num_cells : int
         ``G``.
+    min_range_m, range_step_m : float
+        The range grid (cell ``t`` at ``min_range_m + t * range_step_m``), for the
+        orientation implied by neighbouring facets' ranges.
     """
 
     log_beta: float
@@ -86,6 +91,8 @@ class PriorParams(NamedTuple):
     orientation_max_rad: float
     bisectors_rad: np.ndarray
     num_cells: int
+    min_range_m: float
+    range_step_m: float
 
 
 @numba.njit(cache=True)
@@ -148,20 +155,50 @@ def _carry_orientation(o_parent, from_bisector, to_bisector, phi_max):
 
 
 @numba.njit(cache=True)
-def mark_parent_mean(F, n, Fk, nk, k, wedge, t, nb, bisectors, phi_max, out):
+def _implied_orientation(t_parent, t_child, b_parent, b_child, p):
+    """Orientation (rad) in the child's wedge of the straight wall through both facets.
+
+    The facets' nearest points are placed at their wedges' bisectors, ``P`` at
+    ``(range_p, b_parent)`` and ``C`` at ``(range_c, b_child)``; the wall through them has the
+    normal perpendicular to ``C - P`` pointing away from the origin, at azimuth ``psi``; the
+    child's orientation is ``psi - b_child``, limited to ``0.999 * orientation_max_rad``.
+    """
+    rp = p.min_range_m + t_parent * p.range_step_m
+    rc = p.min_range_m + t_child * p.range_step_m
+    px, py = rp * math.cos(b_parent), rp * math.sin(b_parent)
+    cx, cy = rc * math.cos(b_child), rc * math.sin(b_child)
+    tx, ty = cx - px, cy - py
+    nx, ny = ty, -tx
+    if nx * cx + ny * cy < 0.0:
+        nx, ny = -nx, -ny
+    phi = math.atan2(ny, nx) - b_child
+    phi = (phi + math.pi) % (2.0 * math.pi) - math.pi
+    lim = 0.999 * p.orientation_max_rad
+    return min(max(phi, -lim), lim)
+
+
+@numba.njit(cache=True)
+def mark_parent_mean(F, n, Fk, nk, k, wedge, t, p, out):
     """Mean marks of the parents of a facet at cell ``t`` in ``wedge``.
 
-    Parents are the facets of ``wedge - 1`` within ``nb`` cells (wedge ``k`` read from
-    ``Fk``). Writes ``(a, h, o)`` means into ``out`` and returns the parent count.
+    Parents are the facets of ``wedge - 1`` within ``neighbour_cells`` (wedge ``k`` read
+    from ``Fk``). Log albedo and log height: the parents' mean. Orientation: for each
+    parent the average of (a) its own orientation carried to this wedge's bisector
+    (same absolute normal) and (b) the orientation of the straight wall through the
+    parent and this facet (:func:`_implied_orientation`), so that a wall's orientation
+    follows the run of its ranges across wedges; then transformed, ``o = atanh(phi /
+    phi_max)``, and averaged. Writes ``(a, h, o)`` into ``out``; returns the parent count.
     """
     if wedge == 0:
         return 0
     src = wedge - 1
     cnt = nk if src == k else n[src]
+    bis = p.bisectors_rad
+    phi_max = p.orientation_max_rad
     s0 = 0.0
     s1 = 0.0
     s2 = 0.0
-    p = 0
+    num = 0
     for i in range(cnt):
         if src == k:
             tp = Fk[i, 0]
@@ -173,16 +210,20 @@ def mark_parent_mean(F, n, Fk, nk, k, wedge, t, nb, bisectors, phi_max, out):
             a = F[src, i, 1]
             h = F[src, i, 2]
             o = F[src, i, 3]
-        if abs(tp - t) <= nb:
+        if abs(tp - t) <= p.neighbour_cells:
             s0 += a
             s1 += h
-            s2 += _carry_orientation(o, bisectors[src], bisectors[wedge], phi_max)
-            p += 1
-    if p > 0:
-        out[0] = s0 / p
-        out[1] = s1 / p
-        out[2] = s2 / p
-    return p
+            carried = phi_max * math.tanh(o) + bis[src] - bis[wedge]
+            phi = 0.5 * (carried + _implied_orientation(tp, t, bis[src], bis[wedge], p))
+            lim = 0.999 * phi_max
+            x = min(max(phi, -lim), lim) / phi_max
+            s2 += 0.5 * math.log((1.0 + x) / (1.0 - x))
+            num += 1
+    if num > 0:
+        out[0] = s0 / num
+        out[1] = s1 / num
+        out[2] = s2 / num
+    return num
 
 
 @numba.njit(cache=True)
@@ -192,7 +233,7 @@ def _normal_logpdf(x, mu, sd):
 
 
 @numba.njit(cache=True)
-def _wedge_mark_logp(F, n, Fk, nk, k, wedge, nb, mean0, sd0, sd_step, bisectors, phi_max, buf):
+def _wedge_mark_logp(F, n, Fk, nk, k, wedge, p, buf):
     """Sum over facets of ``wedge`` of log g(marks | parents in wedge - 1)."""
     cnt = nk if wedge == k else n[wedge]
     total = 0.0
@@ -201,12 +242,12 @@ def _wedge_mark_logp(F, n, Fk, nk, k, wedge, nb, mean0, sd0, sd_step, bisectors,
             row = Fk[i]
         else:
             row = F[wedge, i]
-        p = mark_parent_mean(F, n, Fk, nk, k, wedge, row[0], nb, bisectors, phi_max, buf)
+        num = mark_parent_mean(F, n, Fk, nk, k, wedge, row[0], p, buf)
         for c in range(3):
-            if p > 0:
-                total += _normal_logpdf(row[1 + c], buf[c], sd_step[c])
+            if num > 0:
+                total += _normal_logpdf(row[1 + c], buf[c], p.mark_step_std[c])
             else:
-                total += _normal_logpdf(row[1 + c], mean0[c], sd0[c])
+                total += _normal_logpdf(row[1 + c], p.mark_mean[c], p.mark_std[c])
     return total
 
 
@@ -220,42 +261,21 @@ def _hard_core_ok(Fk, nk, hc):
 
 
 @numba.njit(cache=True)
-def _local(
-    F,
-    n,
-    Fk,
-    nk,
-    k,
-    log_beta,
-    eta_cell,
-    w,
-    hc,
-    nb,
-    mean0,
-    sd0,
-    sd_step,
-    bisectors,
-    phi_max,
-    G,
-    lo,
-    hi,
-    buf,
-):
-    if not _hard_core_ok(Fk, nk, hc):
+def _local(F, n, Fk, nk, k, p, lo, hi, buf):
+    if not _hard_core_ok(Fk, nk, p.hard_core_cells):
         return -np.inf
+    G = p.num_cells
     for i in range(nk):
         if Fk[i, 0] < 0 or Fk[i, 0] > G - 1:
             return -np.inf
     L = n.shape[0]
-    total = nk * log_beta
+    total = nk * p.log_beta
     for row in range(k - 1, k + 2):
         if 0 <= row < L:
-            total -= eta_cell * _row_cover(F, n, Fk, nk, k, row, w, G, lo, hi)
-    total += _wedge_mark_logp(F, n, Fk, nk, k, k, nb, mean0, sd0, sd_step, bisectors, phi_max, buf)
+            total -= p.eta_per_cell * _row_cover(F, n, Fk, nk, k, row, p.box_half_cells, G, lo, hi)
+    total += _wedge_mark_logp(F, n, Fk, nk, k, k, p, buf)
     if k + 1 < L:
-        total += _wedge_mark_logp(
-            F, n, Fk, nk, k, k + 1, nb, mean0, sd0, sd_step, bisectors, phi_max, buf
-        )
+        total += _wedge_mark_logp(F, n, Fk, nk, k, k + 1, p, buf)
     return total
 
 
@@ -275,68 +295,28 @@ def local_log_prior(
     differ only in wedge ``k`` equals the difference of :func:`full_log_prior`.
     """
     lo, hi, buf = _scratch(F)
-    return _local(
-        F,
-        n,
-        Fk,
-        nk,
-        k,
-        p.log_beta,
-        p.eta_per_cell,
-        p.box_half_cells,
-        p.hard_core_cells,
-        p.neighbour_cells,
-        p.mark_mean,
-        p.mark_std,
-        p.mark_step_std,
-        p.bisectors_rad,
-        p.orientation_max_rad,
-        p.num_cells,
-        lo,
-        hi,
-        buf,
-    )
+    return _local(F, n, Fk, nk, k, p, lo, hi, buf)
 
 
 @numba.njit(cache=True)
-def _full(
-    F, n, log_beta, eta_cell, w, hc, nb, mean0, sd0, sd_step, bisectors, phi_max, G, lo, hi, buf
-):
+def _full(F, n, p, lo, hi, buf):
     L = n.shape[0]
     total = 0.0
     dummy = F[0]
+    G = p.num_cells
     for k in range(L):
-        if not _hard_core_ok(F[k], n[k], hc):
+        if not _hard_core_ok(F[k], n[k], p.hard_core_cells):
             return -np.inf
         for i in range(n[k]):
             if F[k, i, 0] < 0 or F[k, i, 0] > G - 1:
                 return -np.inf
-        total += n[k] * log_beta
-        total -= eta_cell * _row_cover(F, n, dummy, 0, -10, k, w, G, lo, hi)
-        total += _wedge_mark_logp(
-            F, n, dummy, 0, -10, k, nb, mean0, sd0, sd_step, bisectors, phi_max, buf
-        )
+        total += n[k] * p.log_beta
+        total -= p.eta_per_cell * _row_cover(F, n, dummy, 0, -10, k, p.box_half_cells, G, lo, hi)
+        total += _wedge_mark_logp(F, n, dummy, 0, -10, k, p, buf)
     return total
 
 
 def full_log_prior(F: np.ndarray, n: np.ndarray, p: PriorParams) -> float:
     """The whole configuration's log prior (up to the normalising constant)."""
     lo, hi, buf = _scratch(F)
-    return _full(
-        F,
-        n,
-        p.log_beta,
-        p.eta_per_cell,
-        p.box_half_cells,
-        p.hard_core_cells,
-        p.neighbour_cells,
-        p.mark_mean,
-        p.mark_std,
-        p.mark_step_std,
-        p.bisectors_rad,
-        p.orientation_max_rad,
-        p.num_cells,
-        lo,
-        hi,
-        buf,
-    )
+    return _full(F, n, p, lo, hi, buf)

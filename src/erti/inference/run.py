@@ -66,6 +66,8 @@ def build_posterior(data: LevelData, s: ReconstructionSettings) -> Posterior:
         orientation_max_rad=s.orientation_max_rad,
         bisectors_rad=np.ascontiguousarray(data.bisectors_rad),
         num_cells=data.num_cells,
+        min_range_m=data.min_range_m,
+        range_step_m=data.range_step_m,
     )
     capacity = min(data.num_cells // hc + 1, 32)
     return Posterior(

@@ -169,7 +169,7 @@ class ReconstructionSettings:
     candidate_floor: float = 0.05
 
     min_height_m: float = 0.1
-    min_delta_loglik: float = 5.0
+    min_delta_loglik: float = 2.0
     match_radius_m: float = 0.2
 
     def __post_init__(self) -> None:

@@ -153,9 +153,7 @@ def _total(n):
 
 @numba.njit(cache=True)
 def _birth_marks_mean_std(F, n, k, t, p, buf, mean, std):
-    cnt = mark_parent_mean(
-        F, n, F[0], 0, -10, k, t, p.neighbour_cells, p.bisectors_rad, p.orientation_max_rad, buf
-    )
+    cnt = mark_parent_mean(F, n, F[0], 0, -10, k, t, p, buf)
     for c in range(3):
         if cnt > 0:
             mean[c] = buf[c]
