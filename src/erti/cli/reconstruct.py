@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -20,7 +21,7 @@ def register(subparsers) -> None:
             "erti HDF5 or simulator output."
         ),
     )
-    p.add_argument("input", metavar="INPUT", help="measurement file (.mat or .h5)")
+    p.add_argument("input", metavar="INPUT", nargs="?", help="measurement file (.mat or .h5)")
     p.add_argument(
         "-o",
         "--output",
@@ -49,6 +50,11 @@ def register(subparsers) -> None:
     p.add_argument("--samples", metavar="OUT.h5", help="also keep the posterior samples")
     p.add_argument("--report", metavar="REPORT.html", help="also write the HTML report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print every setting with its default (YAML, usable with --config)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -82,6 +88,15 @@ def run(args: argparse.Namespace) -> int:
     from erti.inference.settings import ReconstructionSettings, load_settings
     from erti.io.read import read_measurement
 
+    if args.print_config:
+        import yaml
+
+        print("# erti reconstruct settings (defaults); see docs/inference.md and")
+        print("# erti.inference.settings.ReconstructionSettings for what each one means")
+        print(yaml.safe_dump(ReconstructionSettings().to_dict(), sort_keys=False), end="")
+        return 0
+    if args.input is None:
+        raise ErtiError("reconstruct: give an INPUT measurement file (.mat or .h5)")
     settings = load_settings(args.config) if args.config else ReconstructionSettings()
     changes = {}
     if args.iterations is not None:
@@ -105,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
         )
     finally:
         close()
+    result = dataclasses.replace(result, input=Path(args.input).name)
     result.save_json(output)
     if args.report:
         from erti.report import write_report

@@ -111,7 +111,9 @@ def _ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z):
     """
     T = y.shape[1]
     F = wall_templates(ranges, z, half_angle, t0, bw, T, irf)
-    c = wedge_transient(np.zeros((0, 4)), (z, 1.0), half_angle, t0, bw, T, irf)
+    c = wedge_transient(
+        np.zeros((0, 4)), (z, 1.0), half_angle, t0, bw, T, irf if irf.size else None
+    )
     # normal equations of every (range, wedge) pair at once: rows = ranges, columns = wedges
     yw = y * inv_var
     a = (F * F) @ inv_var.T
@@ -231,7 +233,12 @@ def prepare_level(
 
     # --- matched filter on the whitened differences (ceiling removed)
     c_unit = np.array(
-        [wedge_transient(np.zeros((0, 4)), (ceil_h, 1.0), g, t0, bw, T, irf) for g in half]
+        [
+            wedge_transient(
+                np.zeros((0, 4)), (ceil_h, 1.0), g, t0, bw, T, irf if irf.size else None
+            )
+            for g in half
+        ]
     )
     if ceiling is not None and gain is not None:
         ceil_amp = ceiling[1] * gain
