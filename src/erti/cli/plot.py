@@ -36,23 +36,8 @@ def run(args) -> int:
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise ErtiError(f"{out}: exists and is not a folder")
-    truth = measurement.truth if measurement is not None else None
-    figures = {
-        "scene_3d": plotting.plot_scene_3d(result),
-        "plan_view": plotting.plot_plan_view(result, truth=truth),
-    }
-    if measurement is not None:
-        figures["fit"] = plotting.plot_fit(result, measurement)
-        figures["measurement"] = plotting.plot_measurement(measurement)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ErtiError(f"{out}: cannot create the folder ({exc.strerror})") from None
-    written = []
-    for name, fig in figures.items():
-        for ext in ("png", "svg") if args.svg else ("png",):
-            path = out / f"{name}.{ext}"
-            plotting.save_figure(fig, path)
-            written.append(path.name)
-    print(f"{out}: wrote {', '.join(written)}")
+    figures = plotting.standard_figures(result, measurement)
+    formats = ("png", "svg") if args.svg else ("png",)
+    written = plotting.write_figures(figures, out, formats=formats)
+    print(f"{out}: wrote {', '.join(p.name for p in written)}")
     return 0

@@ -10,6 +10,7 @@ from erti.plotting.measurement import plot_measurement
 from erti.plotting.plan import plot_plan_view
 from erti.plotting.save import figure_png_bytes, save_figure
 from erti.plotting.scene3d import plot_scene_3d
+from erti.plotting.standard import standard_figures, write_figures
 
 __all__ = [
     "figure_png_bytes",
@@ -18,4 +19,6 @@ __all__ = [
     "plot_plan_view",
     "plot_scene_3d",
     "save_figure",
+    "standard_figures",
+    "write_figures",
 ]
