@@ -173,7 +173,7 @@ class Reconstruction:
             "runtime_s": self.runtime_s,
             "settings": self.settings,
             "model": self.model,
-            "diagnostics": self.diagnostics,
+            "diagnostics": _json_safe(self.diagnostics),
         }
 
     @classmethod
@@ -244,6 +244,18 @@ class Reconstruction:
         text = json.dumps(self.to_dict(), indent=2, allow_nan=False)
         with atomic_path(path) as tmp:
             tmp.write_text(text + "\n", encoding="utf-8")
+
+
+def _json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float (e.g. the R-hat of a chain that never moved,
+    ``inf``) replaced by ``None``, which strict JSON can hold (written as ``null``)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _finite(value: Any) -> float:
