@@ -19,11 +19,25 @@ import numpy as np
 from erti.reconstruction import Reconstruction
 from erti.scene import Scene
 
-__all__ = ["Accuracy", "evaluate", "surface_distances"]
+__all__ = ["Accuracy", "evaluate", "ray_distances", "surface_distances"]
 
 
-def _ray_hits(scene: Scene, theta: np.ndarray) -> list[np.ndarray]:
-    """Distance along each ray (azimuth ``theta``) to each wall and cylinder (inf: miss)."""
+def ray_distances(scene: Scene, theta_rad: np.ndarray) -> np.ndarray:
+    """Floor-plane distance along rays from the edge base to each wall and cylinder.
+
+    Parameters
+    ----------
+    scene : Scene
+    theta_rad : ndarray of shape (num_rays,)
+        Ray azimuths (rad).
+
+    Returns
+    -------
+    ndarray of shape (num_walls + num_cylinders, num_rays)
+        Distance (m) from the origin to the surface's foot along each ray; walls first
+        (in ``scene.walls`` order), then cylinders; ``inf`` where the ray misses.
+    """
+    theta = np.atleast_1d(np.asarray(theta_rad, dtype=float))
     d = np.stack([np.cos(theta), np.sin(theta)], axis=1)
     hits = []
     for w in scene.walls:
@@ -43,7 +57,7 @@ def _ray_hits(scene: Scene, theta: np.ndarray) -> list[np.ndarray]:
         with np.errstate(invalid="ignore"):
             t = b - np.sqrt(disc)
         hits.append(np.where((disc >= 0) & (t > 0), t, np.inf))
-    return hits
+    return np.array(hits).reshape(len(hits), theta.size)
 
 
 def surface_distances(
@@ -59,10 +73,9 @@ def surface_distances(
         Nearest in-wedge distance of each wall/cylinder some ray hits.
     """
     theta = np.linspace(theta_min_rad, theta_max_rad, num_rays)
-    hits = _ray_hits(scene, theta)
-    if not hits:
+    h = ray_distances(scene, theta)
+    if h.shape[0] == 0:
         return np.inf, np.zeros(0)
-    h = np.array(hits)
     per_surface = h.min(axis=1)
     return float(h.min()), per_surface[np.isfinite(per_surface)]
 

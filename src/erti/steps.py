@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from erti.evaluate import ray_distances
 from erti.reconstruction import FacetEstimate, Reconstruction
 from erti.scene import Scene
 
@@ -203,8 +204,8 @@ def truth_step_groups(
 ) -> Mapping[float, tuple[int, ...]]:
     """Wedges of each true step: those whose bisector ray first hits that step's front.
 
-    A step front is any wall lower than ``max_height_m``; walls are hit in the floor
-    plane (a ray from the origin against each wall's foot segment).
+    A step front is any wall lower than ``max_height_m``; surfaces are hit in the floor
+    plane (:func:`erti.evaluate.ray_distances`; a cylinder in front hides a step).
 
     Returns
     -------
@@ -212,21 +213,12 @@ def truth_step_groups(
         True step height (m) -> wedge indices, in increasing height.
     """
     groups: dict[float, list[int]] = {}
-    for w in result.wedges:
-        theta = 0.5 * (w.theta_min_rad + w.theta_max_rad)
-        d = np.array([math.cos(theta), math.sin(theta)])
-        nearest, nearest_wall = math.inf, None
-        for wall in scene.walls:
-            p0, p1 = np.asarray(wall.p0, float), np.asarray(wall.p1, float)
-            e = p1 - p0
-            # t d = p0 + s e  ->  [d, -e] [t, s]^T = p0 (Cramer's rule)
-            det = d[0] * (-e[1]) + d[1] * e[0]
-            if abs(det) < 1e-12:
-                continue
-            t = (p0[0] * (-e[1]) + p0[1] * e[0]) / det
-            s = (d[0] * p0[1] - d[1] * p0[0]) / det
-            if t > 0 and 0 <= s <= 1 and t < nearest:
-                nearest, nearest_wall = t, wall
-        if nearest_wall is not None and nearest_wall.height_m < max_height_m:
-            groups.setdefault(float(nearest_wall.height_m), []).append(w.index)
+    bisectors = np.array([0.5 * (w.theta_min_rad + w.theta_max_rad) for w in result.wedges])
+    hits = ray_distances(scene, bisectors)  # (walls + cylinders, wedges)
+    for col, w in enumerate(result.wedges):
+        if hits.shape[0] == 0 or not np.isfinite(hits[:, col]).any():
+            continue
+        first = int(np.argmin(hits[:, col]))
+        if first < len(scene.walls) and scene.walls[first].height_m < max_height_m:
+            groups.setdefault(float(scene.walls[first].height_m), []).append(w.index)
     return {h: tuple(groups[h]) for h in sorted(groups)}
