@@ -1,0 +1,386 @@
+"""``erti reconstruct``: the result file, samples, config files, summary and user errors.
+
+A small simulated room (9 spots, 1100 bins) keeps every run to a second or two.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from erti.cli import main
+from erti.io.hdf5 import write_measurement
+from erti.scene import Scene
+from erti.simulate import Acquisition, simulate
+
+ITERATIONS = "50"
+
+
+def _box() -> Scene:
+    return Scene.from_dict(
+        {
+            "name": "box",
+            "walls": [
+                {"p0": [-1.0, 0.0], "p1": [-1.0, 1.2], "height_m": 1.8},
+                {"p0": [-1.0, 1.2], "p1": [1.2, 1.2], "height_m": 1.8},
+                {"p0": [1.2, 1.2], "p1": [1.2, 0.0], "height_m": 1.8},
+            ],
+            "ceiling": {"height_m": 1.8, "albedo": 1.0},
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def box_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("input") / "box.h5"
+    write_measurement(simulate(_box(), Acquisition(num_spots=9, num_bins=1100), rng=0), path)
+    return path
+
+
+def _run(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(argv)
+    return rc, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def full_run(box_file, tmp_path_factory):
+    """One run with every output: (folder, rc, stdout, stderr)."""
+    folder = tmp_path_factory.mktemp("full")
+    rc, out, err = _run(
+        [
+            "reconstruct",
+            str(box_file),
+            "-o",
+            str(folder / "out.json"),
+            "--iterations",
+            ITERATIONS,
+            "--seed",
+            "1",
+            "--samples",
+            str(folder / "samples.h5"),
+            "--quiet",
+        ]
+    )
+    return folder, rc, out, err
+
+
+def test_result_json_has_the_documented_keys(full_run):
+    folder, rc, _, err = full_run
+    assert rc == 0, err
+    d = json.loads((folder / "out.json").read_text())
+    assert {
+        "format",
+        "version",
+        "input",
+        "frame",
+        "wedges",
+        "ceiling",
+        "facets",
+        "runtime_s",
+        "settings",
+    } <= set(d)
+    assert d["format"] == "erti-reconstruction" and d["version"] == 1
+    assert d["input"] == "box.h5"
+    assert isinstance(d["frame"], str) and d["frame"]
+    assert len(d["wedges"]) == 8
+    for w in d["wedges"]:
+        assert {"index", "theta_min_rad", "theta_max_rad"} <= set(w)
+        assert 0 <= w["theta_min_rad"] < w["theta_max_rad"] <= math.pi + 1e-12
+    assert {"height_m", "albedo", "height_std_m"} <= set(d["ceiling"])
+    assert abs(d["ceiling"]["height_m"] - 1.8) < 0.1
+    assert d["facets"]
+    for f in d["facets"]:
+        assert {
+            "wedge",
+            "distance_m",
+            "height_m",
+            "albedo",
+            "orientation_rad",
+            "p0",
+            "p1",
+            "existence_probability",
+            "std",
+        } <= set(f)
+        assert set(f["std"]) >= {"distance_m", "height_m", "albedo", "orientation_rad"}
+        assert all(v >= 0 for v in f["std"].values())
+        assert 0 <= f["existence_probability"] <= 1
+    assert d["runtime_s"] > 0
+    assert d["settings"]["seed"] == 1
+    assert d["settings"]["iterations"] == int(ITERATIONS)
+    assert d["settings"]["chains"] == 2  # the default
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def test_end_points_lie_on_the_wedge_rays_at_the_facet(full_run):
+    """p0/p1 are where the facet's line crosses the wedge's bounding rays: their azimuths
+    are theta_min/theta_max, the line's normal points along bisector + orientation, and
+    the nearest point of the segment p0-p1 is ``distance_m`` from the edge base."""
+    folder, rc, _, _ = full_run
+    d = json.loads((folder / "out.json").read_text())
+    wedges = {w["index"]: w for w in d["wedges"]}
+    for f in d["facets"]:
+        w = wedges[f["wedge"]]
+        p0, p1 = np.array(f["p0"]), np.array(f["p1"])
+        assert abs(_wrap(math.atan2(p0[1], p0[0]) - w["theta_min_rad"])) < 1e-9
+        assert abs(_wrap(math.atan2(p1[1], p1[0]) - w["theta_max_rad"])) < 1e-9
+        beta = 0.5 * (w["theta_min_rad"] + w["theta_max_rad"])
+        normal = np.array(
+            [math.cos(beta + f["orientation_rad"]), math.sin(beta + f["orientation_rad"])]
+        )
+        edge = p1 - p0
+        assert abs(edge @ normal) < 1e-9 * max(1.0, float(np.linalg.norm(edge)))
+        s = np.clip(-(p0 @ edge) / (edge @ edge), 0.0, 1.0)
+        nearest = float(np.linalg.norm(p0 + s * edge))
+        assert nearest == pytest.approx(f["distance_m"], rel=1e-9, abs=1e-12)
+
+
+def test_summary_names_facets_ceiling_runtime_and_chain_agreement(full_run):
+    folder, rc, out, _ = full_run
+    d = json.loads((folder / "out.json").read_text())
+    text = out.lower()
+    assert f"{len(d['facets'])}" in text and "facets" in text
+    assert "ceiling" in text and f"{d['ceiling']['height_m']:.2f}" in text
+    assert "runtime" in text
+    assert "r-hat" in text or "agreement" in text
+    assert str(folder / "out.json") in out
+
+
+def test_samples_file_holds_the_chains(full_run):
+    h5py = pytest.importorskip("h5py")
+    folder, rc, _, _ = full_run
+    d = json.loads((folder / "out.json").read_text())
+    indices = {w["index"] for w in d["wedges"]}
+    with h5py.File(folder / "samples.h5", "r") as f:
+        chains = sorted(k for k in f if k.startswith("chain_"))
+        assert chains == ["chain_0", "chain_1"]
+        for name in chains:
+            g = f[name]
+            offsets = g["offsets"][()]
+            facets = g["facets"][()]
+            wedge = g["wedge"][()]
+            num = g["num_facets"][()]
+            ceiling = g["ceiling"][()]
+            lp = g["log_posterior"][()]
+            assert offsets[0] == 0 and np.all(np.diff(offsets) >= 0)
+            assert offsets[-1] == facets.shape[0] == wedge.shape[0]
+            assert facets.shape[1] == 4
+            assert num.shape == lp.shape == (offsets.size - 1,) and ceiling.shape == (num.size, 2)
+            assert num.size >= 4
+            np.testing.assert_array_equal(np.diff(offsets), num)
+            assert set(wedge.tolist()) <= indices
+            assert np.all(np.isfinite(lp)) and np.all(facets[:, 0] > 0)
+            # heights capped at each sample's ceiling
+            sample = np.repeat(np.arange(num.size), num)
+            assert np.all(facets[:, 1] <= ceiling[sample, 0] + 1e-12)
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".toml"])
+def test_config_file(box_file, tmp_path, suffix):
+    config = tmp_path / f"settings{suffix}"
+    if suffix == ".yaml":
+        config.write_text(
+            "iterations: 20\nchains: 1\nhard_core_m: 0.5\nmove_weights: {mark: 0.5}\n"
+        )
+    else:
+        config.write_text(
+            "iterations = 20\nchains = 1\nhard_core_m = 0.5\n[move_weights]\nmark = 0.5\n"
+        )
+    out = tmp_path / "out.json"
+    rc, _, err = _run(
+        ["reconstruct", str(box_file), "-o", str(out), "--config", str(config), "--quiet"]
+    )
+    assert rc == 0, err
+    s = json.loads(out.read_text())["settings"]
+    assert (s["iterations"], s["chains"], s["hard_core_m"]) == (20, 1, 0.5)
+    assert s["move_weights"]["mark"] == 0.5 and s["move_weights"]["shift"] > 0  # merged
+    # the command line overrides the file
+    rc, _, err = _run(
+        [
+            "reconstruct",
+            str(box_file),
+            "-o",
+            str(out),
+            "--config",
+            str(config),
+            "--iterations",
+            "10",
+            "--quiet",
+        ]
+    )
+    assert rc == 0, err
+    s = json.loads(out.read_text())["settings"]
+    assert (s["iterations"], s["chains"]) == (10, 1)
+
+
+def _one_line_error(rc: int, err: str) -> None:
+    assert rc == 2
+    assert err.startswith("erti: error: ") and err.count("\n") == 1, err
+    assert "Traceback" not in err
+
+
+PRECIOUS = b'{"precious": true}\n'
+
+
+@pytest.mark.parametrize(
+    "name, text, words",
+    [
+        ("unknown.yaml", "iterations: 20\nwarp_speed: 9\n", "warp_speed"),
+        ("unknown_move.yaml", "move_weights: {teleport: 1.0}\n", "teleport"),
+        ("malformed.yaml", "iterations: [20\nchains: 1\n", "malformed"),
+        ("malformed.toml", "iterations = = 20\n", "malformed"),
+        ("wrong_type.yaml", "iterations: many\n", "iterations"),
+        ("wrong_type.toml", 'chains = "two"\n', "chains"),
+        ("bad_value.yaml", "likelihood: poisson\n", "likelihood"),
+        ("list.yaml", "- iterations\n- 20\n", "mapping"),
+        ("settings.ini", "iterations=20\n", "config"),
+    ],
+)
+def test_bad_config_is_one_line_and_writes_nothing(box_file, tmp_path, name, text, words):
+    config = tmp_path / name
+    config.write_text(text)
+    out = tmp_path / "out.json"
+    out.write_bytes(PRECIOUS)
+    argv = ["reconstruct", str(box_file), "-o", str(out), "--config", str(config)]
+    rc, _, err = _run(argv + ["--samples", str(tmp_path / "s.h5"), "--quiet"])
+    _one_line_error(rc, err)
+    assert words in err
+    assert name in err
+    assert out.read_bytes() == PRECIOUS
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, "out.json"])
+
+
+def test_missing_config_file(box_file, tmp_path):
+    rc, _, err = _run(
+        [
+            "reconstruct",
+            str(box_file),
+            "-o",
+            str(tmp_path / "o.json"),
+            "--config",
+            str(tmp_path / "no.yaml"),
+        ]
+    )
+    _one_line_error(rc, err)
+    assert "no.yaml" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def _input_error(tmp_path: Path, input_path: Path) -> str:
+    out = tmp_path / "out.json"
+    out.write_bytes(PRECIOUS)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc, _, err = _run(
+        [
+            "reconstruct",
+            str(input_path),
+            "-o",
+            str(out),
+            "--samples",
+            str(tmp_path / "s.h5"),
+            "--quiet",
+        ]
+    )
+    _one_line_error(rc, err)
+    assert out.read_bytes() == PRECIOUS
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    return err
+
+
+def test_missing_input(tmp_path):
+    err = _input_error(tmp_path, tmp_path / "nothing_here.h5")
+    assert "nothing_here.h5" in err
+
+
+def test_text_file_as_input(tmp_path):
+    text = tmp_path / "notes.txt"
+    text.write_text("this is not a measurement\n")
+    err = _input_error(tmp_path, text)
+    assert "notes.txt" in err
+
+
+def test_authors_reconstruction_as_input(tmp_path, data_dir):
+    err = _input_error(tmp_path, data_dir / "reference_out_staircase_30s.mat")
+    assert "reference_out_staircase_30s.mat" in err
+
+
+@pytest.mark.parametrize(
+    "option, value", [("--iterations", "0"), ("--chains", "0"), ("--iterations", "-5")]
+)
+def test_zero_iterations_or_chains(box_file, tmp_path, option, value):
+    out = tmp_path / "out.json"
+    out.write_bytes(PRECIOUS)
+    rc, _, err = _run(["reconstruct", str(box_file), "-o", str(out), option, value, "--quiet"])
+    _one_line_error(rc, err)
+    assert option.lstrip("-") in err
+    assert out.read_bytes() == PRECIOUS
+
+
+def test_missing_output_folder(box_file, tmp_path):
+    rc, _, err = _run(
+        ["reconstruct", str(box_file), "-o", str(tmp_path / "no" / "out.json"), "--quiet"]
+    )
+    _one_line_error(rc, err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_very_short_run_still_writes_strict_json(box_file, tmp_path):
+    """Two moves per wedge leave too few samples for R-hat: the file stays valid JSON."""
+    out = tmp_path / "out.json"
+    rc, stdout, err = _run(
+        ["reconstruct", str(box_file), "-o", str(out), "--iterations", "2", "--quiet"]
+    )
+    assert rc == 0, err
+    json.loads(out.read_text(), parse_constant=pytest.fail)
+    assert "r-hat" in stdout.lower()
+
+
+def _erti_executable() -> str:
+    exe = Path(sys.executable).parent / "erti"
+    return str(exe) if exe.exists() else (shutil.which("erti") or pytest.fail("no erti script"))
+
+
+def test_installed_command(box_file, tmp_path):
+    out = tmp_path / "out.json"
+    done = subprocess.run(
+        [
+            _erti_executable(),
+            "reconstruct",
+            str(box_file),
+            "-o",
+            str(out),
+            "--iterations",
+            "20",
+            "--chains",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    d = json.loads(out.read_text())
+    assert d["format"] == "erti-reconstruction" and d["facets"]
+    assert "facets" in done.stdout and "ceiling" in done.stdout
+    bad = subprocess.run(
+        [_erti_executable(), "reconstruct", str(tmp_path / "missing.h5"), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert bad.returncode == 2
+    assert bad.stderr.startswith("erti: error: ") and bad.stderr.count("\n") == 1
+    assert json.loads(out.read_text()) == d

@@ -1,0 +1,59 @@
+"""Split R-hat (Gelman et al., Bayesian Data Analysis, 3rd ed., eq. 11.4).
+
+Each chain is cut into two halves; with ``m`` half-chains of ``n`` draws,
+``W`` = mean of the half-chains' variances, ``B = n/(m-1) sum_j (mean_j - mean)^2``,
+``var+ = (n-1)/n W + B/n`` and ``R-hat = sqrt(var+ / W)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from erti.inference.summary import split_rhat
+
+
+def test_hand_computed_bda3_eq_11_4():
+    # chains [1, 2, 3, 4] and [2, 4, 6, 8] -> halves [1, 2], [3, 4], [2, 4], [6, 8], n = 2:
+    # means 1.5, 3.5, 3, 7 (grand mean 3.75); variances 0.5, 0.5, 2, 2 -> W = 1.25;
+    # B = 2/3 * (2.25^2 + 0.25^2 + 0.75^2 + 3.25^2) = 2/3 * 16.25 = 65/6;
+    # var+ = 1/2 * 1.25 + (65/6)/2 = 145/24; R-hat = sqrt(var+ / W) = sqrt(29/6)
+    got = split_rhat([np.array([1.0, 2.0, 3.0, 4.0]), np.array([2.0, 4.0, 6.0, 8.0])])
+    assert got == pytest.approx(math.sqrt(29.0 / 6.0), rel=1e-12)
+
+
+def test_single_chain_is_compared_with_itself():
+    # [0, 1, 0, 1, 5, 6, 5, 6]: halves [0, 1, 0, 1] and [5, 6, 5, 6], n = 4;
+    # W = 1/3 (each half's variance), B = 4/1 * ((0.5 - 3)^2 + (5.5 - 3)^2) = 50;
+    # var+ = 3/4 * 1/3 + 50/4 = 12.75; R-hat = sqrt(12.75 * 3) = sqrt(38.25)
+    got = split_rhat([np.array([0.0, 1.0, 0.0, 1.0, 5.0, 6.0, 5.0, 6.0])])
+    assert got == pytest.approx(math.sqrt(38.25), rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_iid_normal_chains_agree(seed):
+    rng = np.random.default_rng(seed)
+    chains = [rng.normal(size=2000) for _ in range(4)]
+    assert abs(split_rhat(chains) - 1.0) < 0.05
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_chains_with_shifted_means_disagree(seed):
+    """Negative control: two chains of N(0, 1) and two of N(1, 1)."""
+    rng = np.random.default_rng(seed)
+    chains = [rng.normal(size=2000) + shift for shift in (0.0, 0.0, 1.0, 1.0)]
+    assert split_rhat(chains) > 1.1
+
+
+def test_a_trend_within_one_chain_is_caught_by_splitting():
+    """Negative control: each chain drifts from mean 0 to mean 1 (not stationary)."""
+    rng = np.random.default_rng(7)
+    drift = np.linspace(0.0, 3.0, 2000)
+    chains = [rng.normal(size=2000) + drift for _ in range(2)]
+    assert split_rhat(chains) > 1.1
+
+
+def test_too_few_draws_is_nan():
+    assert math.isnan(split_rhat([np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 4.0])]))
