@@ -18,7 +18,7 @@ import time
 import numba
 import numpy as np
 
-from erti.forward import gaussian_loglik, model_into, work_size
+from erti.forward import gaussian_loglik, model_into, model_loglik, work_size
 from erti.irf import gaussian_irf
 
 NUM_BINS = 781
@@ -33,6 +33,23 @@ def one_call(out, facets, n, zc, ac, g, t0, dt, irf, work, y, inv_var, gain):
     """One wedge response + log-likelihood (what the sampler pays per move)."""
     model_into(out, facets, n, zc, ac, g, t0, dt, irf, work)
     return gaussian_loglik(out, y, inv_var, gain)
+
+
+@numba.njit(cache=True)
+def one_fused(out, facets, n, zc, ac, g, t0, dt, irf, work, y, inv_var, gain):
+    """The same through the fused kernel :func:`erti.forward.model_loglik`."""
+    return model_loglik(out, facets, n, zc, ac, g, t0, dt, irf, y, inv_var, gain, work)
+
+
+@numba.njit(cache=True)
+def many_fused(num_calls, out, facets, n, zc, ac, g, t0, dt, irf, work, y, inv_var, gain):
+    """``num_calls`` fused calls inside numba (distance jittered as in :func:`many_calls`)."""
+    acc = 0.0
+    for k in range(num_calls):
+        facets[0, 0] = 1.1 + 1e-6 * (k % 7)
+        acc += one_fused(out, facets, n, zc, ac, g, t0, dt, irf, work, y, inv_var, gain)
+    facets[0, 0] = 1.1
+    return acc
 
 
 @numba.njit(cache=True)
@@ -58,6 +75,7 @@ def main() -> None:
     args = (out, facets, 2, zc, ac, HALF_ANGLE_RAD, 0.0, BIN_WIDTH_S, irf, work, y, inv_var, 1e4)
     one_call(*args)
     many_calls(10, *args)
+    many_fused(10, *args)
     support = np.flatnonzero(out)
     print(
         f"wedge g = {HALF_ANGLE_RAD:.5f} rad, {NUM_BINS} bins x {BIN_WIDTH_S * 1e12:.0f} ps, "
@@ -78,6 +96,11 @@ def main() -> None:
         many_calls(num_calls, *args)
         per[i] = (time.perf_counter() - t) / num_calls
     print(f"inside numba (loop of {num_calls} calls / N):   median {np.median(per) * 1e6:.2f} us")
+    for i in range(per.size):
+        t = time.perf_counter()
+        many_fused(num_calls, *args)
+        per[i] = (time.perf_counter() - t) / num_calls
+    print(f"inside numba, fused model_loglik:        median {np.median(per) * 1e6:.2f} us")
     args_no_irf = args[:8] + (np.zeros(0),) + args[9:]
     for i in range(per.size):
         t = time.perf_counter()

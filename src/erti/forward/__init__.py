@@ -4,7 +4,8 @@ Python-facing: :func:`wedge_transient`, :func:`facet_transient`,
 :func:`ceiling_transient`, :func:`kernel_inputs`; :func:`gaussian_irf` is
 :func:`erti.irf.gaussian_irf`, re-exported for existing callers.
 Numba kernels (for the sampler): :func:`transient_into`, :func:`model_into`,
-:func:`convolve_irf_into`, :func:`gaussian_loglik`, :func:`work_size`.
+:func:`convolve_irf_into`, :func:`gaussian_loglik`, :func:`model_loglik` (model +
+log-likelihood in one call), :func:`work_size`.
 The equations are in docs/model.md.
 """
 
@@ -13,6 +14,7 @@ from erti.forward.kernels import (
     convolve_irf_into,
     gaussian_loglik,
     model_into,
+    model_loglik,
     transient_into,
     work_size,
 )
@@ -35,6 +37,7 @@ __all__ = [
     "gaussian_loglik",
     "kernel_inputs",
     "model_into",
+    "model_loglik",
     "transient_into",
     "wedge_transient",
     "work_size",
