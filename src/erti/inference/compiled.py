@@ -89,6 +89,7 @@ def run_segment(
     use_lik,
     rng,
     accept,
+    work_len,
 ):
     """Run ``num_moves`` moves in place on the state ``(F, n, loglik, scalars)``.
 
@@ -113,6 +114,8 @@ def run_segment(
         Gamma shape and scale of the ceiling height and albedo.
     accept : int64 (10, 2)
         Accepted / proposed counts per kind, updated.
+    work_len : int
+        Scratch length for the forward model (``erti.forward.work_size(T, K + 1)``).
     """
     L = n.shape[0]
     K = F.shape[1]
@@ -121,7 +124,7 @@ def run_segment(
     tmpn = np.zeros_like(n)
     phys = np.zeros((K + 1, 4))
     model = np.zeros(d.y.shape[1])
-    work = np.zeros(d.y.shape[1] + 16 * (K + 1))
+    work = np.zeros(work_len)
     lo = np.zeros(3 * K + 6, np.int64)
     hi = np.zeros(3 * K + 6, np.int64)
     buf = np.zeros(3)

@@ -25,7 +25,7 @@ import numba
 import numpy as np
 from scipy import special
 
-from erti.forward import model_into, work_size
+from erti.forward import model_into, model_loglik, work_size
 from erti.inference.prior import PriorParams, _local, full_log_prior
 from erti.inference.state import State
 
@@ -120,12 +120,9 @@ def _wedge_model(rows, nk, ceil_h, ceil_a, g, t0, bw, irf, r0, step, phi_max, ph
 def _wedge_gaussian(
     rows, nk, ceil_h, ceil_a, g, t0, bw, irf, r0, step, phi_max, y, w, gain, phys, model, work
 ):
-    _wedge_model(rows, nk, ceil_h, ceil_a, g, t0, bw, irf, r0, step, phi_max, phys, model, work)
-    acc = 0.0
-    for i in range(model.shape[0]):
-        d = y[i] - gain * model[i]
-        acc += d * d * w[i]
-    return -0.5 * acc
+    """Gaussian log-likelihood of one wedge's facet rows (transformed) and the ceiling."""
+    to_physical(rows, nk, ceil_h, r0, step, phi_max, phys)
+    return model_loglik(model, phys, nk, ceil_h, ceil_a, g, t0, bw, irf, y, w, gain, work)
 
 
 def _gamma_logpdf(x: float, shape: float, scale: float) -> float:

@@ -194,6 +194,7 @@ def _compiled_plan(posterior: Posterior, moves: Sequence[Move], weights: Sequenc
 
 
 def _run_compiled(posterior, state, plan, num_moves, rng, burn_in, thin, progress):
+    from erti.forward import work_size
     from erti.inference.compiled import run_segment
     from erti.inference.moves._kernels import KINDS
 
@@ -207,6 +208,7 @@ def _run_compiled(posterior, state, plan, num_moves, rng, burn_in, thin, progres
     accept = np.zeros((len(KINDS), 2), np.int64)
     ceiling_prior = np.asarray(posterior.ceiling_prior, dtype=float)
     d, p = posterior.data, posterior.prior
+    work_len = work_size(d.num_bins, state.F.shape[1] + 1)
 
     def segment(count: int, track: bool) -> None:
         run_segment(
@@ -229,6 +231,7 @@ def _run_compiled(posterior, state, plan, num_moves, rng, burn_in, thin, progres
             posterior.use_likelihood,
             rng,
             accept,
+            work_len,
         )
 
     done = 0

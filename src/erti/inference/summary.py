@@ -26,8 +26,11 @@ from erti.inference.state import State
 __all__ = ["facet_statistics", "physical_rows", "postprocess_map", "split_rhat"]
 
 
-def physical_rows(rows: np.ndarray, post: Posterior, ceiling_height_m: float) -> np.ndarray:
-    """Transformed rows ``[t, a, h, o]`` (m, 4) to ``[distance_m, height_m, albedo, phi]``."""
+def physical_rows(rows: np.ndarray, post: Posterior, ceiling_height_m) -> np.ndarray:
+    """Transformed rows ``[t, a, h, o]`` (m, 4) to ``[distance_m, height_m, albedo, phi]``.
+
+    ``ceiling_height_m`` (float, or one per row) caps the heights.
+    """
     d = post.data
     rows = np.asarray(rows, float).reshape(-1, 4)
     out = np.empty_like(rows)
@@ -109,29 +112,37 @@ def facet_statistics(
         orientation).
     """
     samples = [s for ch in chains for s in ch.samples]
-    ceil_h = np.concatenate([ch.trace_ceiling[:, 0] for ch in chains]) if chains else []
+    num_samples = len(samples)
     d = post.data
     radius_cells = match_radius_m / d.range_step_m
+    # all sampled facets as flat arrays: sample index, wedge, transformed row
+    if num_samples:
+        sample_of = np.concatenate([np.full(len(idx), s) for s, (idx, _) in enumerate(samples)])
+        wedge_of = np.concatenate([idx for idx, _ in samples])
+        rows_all = np.concatenate([r for _, r in samples]).reshape(-1, 4)
+        ceil_h = np.concatenate([ch.trace_ceiling[:, 0] for ch in chains])
+    else:
+        sample_of = wedge_of = np.zeros(0, np.int64)
+        rows_all, ceil_h = np.zeros((0, 4)), np.zeros(0)
     out = []
     for k in range(d.num_wedges):
         rows = state.wedge_rows(k)
         phys = physical_rows(rows, post, state.ceiling_height_m)
+        in_k = wedge_of == k
+        s_k, r_k = sample_of[in_k], rows_all[in_k]
         for i in range(rows.shape[0]):
-            matched = []
-            for s_idx, (idx, srows) in enumerate(samples):
-                cand = srows[idx == k]
-                if cand.shape[0] == 0:
-                    continue
-                dist = np.abs(cand[:, 0] - rows[i, 0])
-                j = int(np.argmin(dist))
-                if dist[j] <= radius_cells:
-                    h = ceil_h[s_idx] if len(ceil_h) else state.ceiling_height_m
-                    matched.append(physical_rows(cand[j], post, h)[0])
-            if matched:
-                m = np.array(matched)
+            dist = np.abs(r_k[:, 0] - rows[i, 0])
+            # per sample, its facet of wedge k nearest to the MAP facet, if within radius
+            order = np.lexsort((dist, s_k))
+            first = np.ones(order.size, bool)
+            first[1:] = s_k[order][1:] != s_k[order][:-1]
+            nearest = order[first]
+            nearest = nearest[dist[nearest] <= radius_cells]
+            if nearest.size:
+                m = physical_rows(r_k[nearest], post, ceil_h[s_k[nearest]])
+                sign = float(np.mean(m[:, 3] > 0))
                 m[:, 3] = np.abs(m[:, 3])  # the sign is decided below, from the MAP
                 mean, std = m.mean(axis=0), m.std(axis=0)
-                sign = float(np.mean(np.array(matched)[:, 3] > 0))
                 mean[3] = mean[3] if phys[i, 3] >= 0 else -mean[3]
             else:
                 mean, std, sign = phys[i].copy(), np.zeros(4), float(phys[i, 3] > 0)
@@ -141,7 +152,7 @@ def facet_statistics(
                     "map": phys[i],
                     "mean": mean,
                     "std": std,
-                    "existence": len(matched) / max(len(samples), 1),
+                    "existence": nearest.size / max(num_samples, 1),
                     "sign_fraction": sign,
                 }
             )
