@@ -1,0 +1,814 @@
+"""Reconstruct every 30 s experimental file and the built-in simulations; write docs/results.md.
+
+For each 30 s file of the 2020 data (empty_room, big_empty_room, board, mannequin,
+mannequins, staircase) this runs ``erti reconstruct`` at the default settings with seed 0
+and records the number of facets, the ceiling height, the runtime and the chains' worst
+split R-hat, and draws the plan view and the 3D scene. For staircase_30s it also draws
+the fit and the measurement, overlays erti's facets on the authors' own reconstruction
+(``reference_out_staircase_30s.mat``), compares them wedge by wedge and measures the
+step heights (:mod:`erti.steps`). Then it simulates the four built-in scenes
+(``erti simulate NAME --seed 0``), reconstructs them the same way and scores them
+against their ground truth (:func:`erti.evaluate.evaluate`).
+
+Run from the repo root: ``.venv/bin/python studies/real_data.py`` (about 3-5 minutes on
+2 cores). Writes ``docs/results.md`` and ``docs/figures/*.png``; the reconstructions
+(JSON) and simulated measurements go to ``build/real_data/`` (not committed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from erti.errors import ErtiError
+from erti.evaluate import evaluate
+from erti.io.atomic import atomic_path
+from erti.io.read import read_measurement
+from erti.io.reference2020 import read_reference_reconstruction
+from erti.plotting import plot_fit, plot_measurement, plot_plan_view, plot_scene_3d
+from erti.reconstruction import Reconstruction, load_reconstruction
+from erti.simulate import builtin_scenes, load_scene
+from erti.steps import step_heights, truth_step_groups
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = REPO_ROOT.parent / "shared" / "data" / "erti2020"
+SCENES = ("empty_room", "big_empty_room", "board", "mannequin", "mannequins", "staircase")
+TRUE_STEPS_CM = (30, 60, 90)
+PAPER_STEPS_CM = (41.1, 54.3, 92.1)
+MAX_PNG_BYTES = 200_000
+#: Wedges whose nearest facets (erti vs the authors) differ by more than this are flagged.
+DISAGREE_M = 0.10
+#: Staircase wedges shown in the detailed fit figure: open side, the three steps, back, wall.
+FIT_WEDGES = (5, 10, 14, 18, 30, 42)
+#: A facet is "faint" if its albedo is below this fraction of its file's median albedo.
+FAINT_ALBEDO_RATIO = 0.1
+
+
+# --- running erti ---------------------------------------------------------------------
+def _erti(*args: str) -> float:
+    """Run the ``erti`` command (this Python); returns its wall time (s)."""
+    t = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-m", "erti", *args], capture_output=True, text=True, check=False
+    )
+    if proc.returncode != 0:
+        raise SystemExit(f"erti {' '.join(args)} failed:\n{proc.stdout}{proc.stderr}")
+    return time.perf_counter() - t
+
+
+def _load(path: Path) -> Reconstruction:
+    """``load_reconstruction``, tolerating wedge indices that do not start at 0.
+
+    When ``erti reconstruct`` leaves out a corrupted first spot, its wedges are numbered
+    from 1, which ``Reconstruction.from_dict`` (it wants facet wedges below the number of
+    wedges) may reject; then the indices are shifted to 0 for validation and back.
+    """
+    try:
+        return load_reconstruction(path)
+    except ErtiError:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        offset = min((w["index"] for w in d.get("wedges", [])), default=0)
+        if offset <= 0:
+            raise
+        for item in (*d["wedges"], *d["facets"]):
+            item["index" if "index" in item else "wedge"] -= offset
+        res = Reconstruction.from_dict(d, source=str(path))
+        return dataclasses.replace(
+            res,
+            wedges=tuple(dataclasses.replace(w, index=w.index + offset) for w in res.wedges),
+            facets=tuple(dataclasses.replace(f, wedge=f.wedge + offset) for f in res.facets),
+        )
+
+
+#: Set by --reuse: keep existing results in the scratch folder instead of rerunning.
+REUSE = False
+
+
+def _reconstruct(inp: Path, out: Path, seed: int) -> tuple[Reconstruction, float]:
+    if REUSE and out.is_file():
+        return _load(out), math.nan
+    wall = _erti("reconstruct", str(inp), "-o", str(out), "--seed", str(seed), "--quiet")
+    return _load(out), wall
+
+
+def _max_rhat(result: Reconstruction) -> float:
+    values = [v for v in result.diagnostics.get("rhat", {}).values() if v == v]
+    return max(values) if values else math.nan
+
+
+def _faint(result: Reconstruction) -> list:
+    """Facets dimmer than FAINT_ALBEDO_RATIO times the file's median facet albedo."""
+    if not result.facets:
+        return []
+    med = float(np.median([f.albedo for f in result.facets]))
+    return [f for f in result.facets if f.albedo < FAINT_ALBEDO_RATIO * med]
+
+
+def _behind(result: Reconstruction, truth) -> tuple[int, int]:
+    """True surfaces more than 30 cm behind a wedge's nearest one: (found within 10 cm, all)."""
+    from erti.evaluate import surface_distances
+
+    found = total = 0
+    for w in result.wedges:
+        near, surfaces = surface_distances(truth, w.theta_min_rad, w.theta_max_rad)
+        d = np.array([f.distance_m for f in result.facets if f.wedge == w.index])
+        for b in surfaces[surfaces > near + 0.3]:
+            total += 1
+            found += bool(d.size and np.min(np.abs(d - b)) <= 0.1)
+    return found, total
+
+
+# --- figures --------------------------------------------------------------------------
+def _save(fig, path: Path) -> str:
+    """Save a PNG under MAX_PNG_BYTES (lowering the resolution if needed); returns its name."""
+    for dpi in (100, 85, 70, 55, 45):
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=dpi)
+        if path.stat().st_size <= MAX_PNG_BYTES:
+            break
+    return path.name
+
+
+def _overlay_figure(ours: Reconstruction, ref: Reconstruction):
+    """erti's plan view with the authors' facets drawn over it (orange)."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    fig = plot_plan_view(ours)
+    ax = fig.axes[0]
+    segments = [[f.p0, f.p1] for f in ref.facets]
+    ax.add_collection(
+        LineCollection(segments, colors="tab:orange", linewidths=1.2, linestyles="--", zorder=7)
+    )
+    leg = ax.get_legend()
+    handles = list(leg.legend_handles)
+    labels = [t.get_text() for t in leg.get_texts()]
+    handles.append(Line2D([], [], color="tab:orange", ls="--", lw=1.2))
+    labels.append("authors' reconstruction")
+    labels[labels.index("facet (+-1 std band)")] = "erti facet (+-1 std band)"
+    ax.legend(handles, labels, loc="upper right", fontsize="small", framealpha=0.9)
+    ax.set_title(
+        f"staircase_30s: erti ({len(ours.facets)} facets, colour = height) and the "
+        f"authors ({len(ref.facets)}, orange)",
+        fontsize="medium",
+    )
+    reach = max(float(np.hypot(*p)) for f in (*ours.facets, *ref.facets) for p in (f.p0, f.p1))
+    reach = 1.1 * max(reach, 1.0)
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-0.05 * reach, reach)
+    return fig
+
+
+def _fit_detail_figure(result: Reconstruction, meas, wedges: tuple[int, ...]):
+    """A readable version of the fit for a few wedges: data, +-1 sigma, model, facets."""
+    from matplotlib.figure import Figure
+
+    from erti.plotting.fit import model_transients, wedge_signals_for
+
+    sig = wedge_signals_for(result, meas)
+    y, sd = np.asarray(sig.y), np.sqrt(np.clip(np.asarray(sig.variance), 0, None))
+    r = np.asarray(sig.bin_centers_range_m())
+    model = float(result.model["gain"]) * model_transients(
+        result, sig.first_bin_s, sig.bin_width_s, y.shape[1]
+    )
+    shown = r <= 5.5
+    pos = {w.index: k for k, w in enumerate(result.wedges)}
+    wedges = tuple(w for w in wedges if w in pos)
+    fig = Figure(figsize=(9.0, 1.9 * math.ceil(len(wedges) / 2) + 0.6), layout="constrained")
+    axes = fig.subplots(math.ceil(len(wedges) / 2), 2, sharex=True, squeeze=False)
+    for ax, w in zip(axes.flat, wedges, strict=False):
+        k = pos[w]
+        ax.fill_between(r[shown], (y[k] - sd[k])[shown], (y[k] + sd[k])[shown], color="0.82", lw=0)
+        ax.plot(r[shown], y[k][shown], color="0.25", lw=0.6, label="data (±1σ)")
+        ax.plot(r[shown], model[k][shown], color="tab:red", lw=1.1, label="erti model")
+        for f in result.facets:
+            if f.wedge == w:
+                ax.axvline(f.distance_m, color="tab:blue", lw=0.8, ls=":")
+                ax.text(
+                    f.distance_m,
+                    0.97,
+                    f" {100 * f.height_m:.0f} cm",
+                    color="tab:blue",
+                    fontsize=7,
+                    va="top",
+                    transform=ax.get_xaxis_transform(),
+                )
+        az = math.degrees(0.5 * (result.wedges[k].theta_min_rad + result.wedges[k].theta_max_rad))
+        ax.set_title(f"wedge {w} (azimuth {az:.0f}°)", fontsize=9, loc="left")
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(wedges) :]:
+        fig.delaxes(ax)
+    axes.flat[0].legend(fontsize=7, loc="upper right")
+    fig.supxlabel("range c t / 2 (m)", fontsize=9)
+    fig.supylabel("counts per 64 ps bin (difference)", fontsize=9)
+    return fig
+
+
+# --- tables ---------------------------------------------------------------------------
+def _fmt(x: float, spec: str = ".2f") -> str:
+    return "–" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+def _nearest(result: Reconstruction) -> dict:
+    out: dict = {}
+    for f in result.facets:
+        if f.wedge not in out or f.distance_m < out[f.wedge].distance_m:
+            out[f.wedge] = f
+    return out
+
+
+def _wedge_table(ours: Reconstruction, ref: Reconstruction) -> tuple[list[str], list[int]]:
+    mine, theirs = _nearest(ours), _nearest(ref)
+    count_ours = {w.index: 0 for w in ours.wedges}
+    count_ref = {w.index: 0 for w in ref.wedges}
+    for f in ours.facets:
+        count_ours[f.wedge] += 1
+    for f in ref.facets:
+        count_ref[f.wedge] += 1
+    rows = [
+        "| wedge | azimuth (deg) | erti nearest (m) | authors nearest (m) | difference (cm) "
+        "| erti height (m) | authors height (m) | facets erti / authors |",
+        "|---:|---:|---:|---:|---:|---:|---:|:---:|",
+    ]
+    flagged = []
+    for w in ours.wedges:
+        k = w.index
+        a, b = mine.get(k), theirs.get(k)
+        diff = (a.distance_m - b.distance_m) if a and b else math.nan
+        flag = ""
+        if not (a and b) or abs(diff) > DISAGREE_M:
+            flagged.append(k)
+            flag = " **"
+        az = math.degrees(0.5 * (w.theta_min_rad + w.theta_max_rad))
+        rows.append(
+            f"| {k}{flag} | {az:.0f} | "
+            + (f"{a.distance_m:.2f} ± {a.std['distance_m']:.2f}" if a else "–")
+            + f" | {_fmt(b.distance_m) if b else '–'} | {_fmt(100 * diff, '+.0f')} | "
+            f"{_fmt(a.height_m) if a else '–'} | {_fmt(b.height_m) if b else '–'} | "
+            f"{count_ours.get(k, 0)} / {count_ref.get(k, 0)} |"
+        )
+    return rows, flagged
+
+
+def _step_table(ours: Reconstruction, ref: Reconstruction) -> tuple[list[str], dict]:
+    ref_steps = step_heights(ref)
+    groups = [s.wedges for s in ref_steps]
+    on_ref = step_heights(ours, groups)
+    own = step_heights(ours)
+    rows = [
+        "| true step | paper (2020) | authors' file: wedges, height | erti on the same wedges "
+        "| erti's own split: wedges, height |",
+        "|---:|---:|:---|:---|:---|",
+    ]
+
+    def cell(s) -> str:
+        if s is None:
+            return "–"
+        return (
+            f"{s.wedges[0]}–{s.wedges[-1]}: **{_fmt(100 * s.height_m, '.1f')} cm** "
+            f"(mean {_fmt(100 * s.mean_height_m, '.1f')})"
+        )
+
+    for i, (true_cm, paper_cm) in enumerate(zip(TRUE_STEPS_CM, PAPER_STEPS_CM, strict=True)):
+        r = ref_steps[i] if i < len(ref_steps) else None
+        m = on_ref[i] if i < len(on_ref) else None
+        o = own[i] if i < len(own) else None
+        rows.append(f"| {true_cm} cm | {paper_cm} cm | {cell(r)} | {cell(m)} | {cell(o)} |")
+    summary = {
+        "authors": [s.height_m for s in ref_steps],
+        "erti_on_authors_wedges": [s.height_m for s in on_ref],
+        "erti_own": [s.height_m for s in own],
+        "own_wedges": [s.wedges for s in own],
+        "authors_wedges": groups,
+    }
+    return rows, summary
+
+
+# --- the study ------------------------------------------------------------------------
+def _git_revision() -> str:
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "src"],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        return rev + (" + uncommitted changes in src/" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
+    """Reconstruct everything, draw the figures and write ``docs_dir / results.md``."""
+    fig_dir = docs_dir / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    work_dir.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    # warm-up: numba compiles (or loads its cache) here, not in the first scene's runtime
+    if not REUSE:
+        _erti(
+            "reconstruct",
+            str(data_dir / "staircase_30s.mat"),
+            "-o",
+            str(work_dir / "warm_up.json"),
+            "--iterations",
+            "4",
+            "--quiet",
+        )
+
+    real = []
+    results: dict[str, Reconstruction] = {}
+    for name in SCENES:
+        path = data_dir / f"{name}_30s.mat"
+        if not path.is_file():
+            raise SystemExit(f"{path}: no such file (use --data DIR)")
+        res, wall = _reconstruct(path, work_dir / f"{name}_30s.json", seed)
+        results[name] = res
+        print(f"{name:15s} {len(res.facets):3d} facets  {res.runtime_s:5.1f} s", flush=True)
+        meas = read_measurement(path)
+        plan = _save(plot_plan_view(res), fig_dir / f"plan_{name}_30s.png")
+        scene = _save(plot_scene_3d(res), fig_dir / f"scene3d_{name}_30s.png")
+        real.append((name, meas, res, wall, plan, scene))
+
+    stair = results["staircase"]
+    stair_meas = next(m for n, m, *_ in real if n == "staircase")
+    ref = read_reference_reconstruction(data_dir / "reference_out_staircase_30s.mat")
+    fit_png = _save(plot_fit(stair, stair_meas), fig_dir / "fit_staircase_30s.png")
+    detail_png = _save(
+        _fit_detail_figure(stair, stair_meas, FIT_WEDGES), fig_dir / "fit_detail_staircase_30s.png"
+    )
+    meas_png = _save(plot_measurement(stair_meas), fig_dir / "measurement_staircase_30s.png")
+    overlay_png = _save(_overlay_figure(stair, ref), fig_dir / "overlay_staircase_30s.png")
+
+    sims = []
+    for name in builtin_scenes():
+        h5 = work_dir / f"sim_{name}.h5"
+        if not (REUSE and h5.is_file()):
+            _erti("simulate", name, "-o", str(h5), "--seed", str(seed))
+        res, wall = _reconstruct(h5, work_dir / f"sim_{name}.json", seed)
+        truth, _ = load_scene(name)
+        acc = evaluate(res, truth, tolerance_m=0.1)
+        steps = None
+        if name == "staircase":
+            groups = truth_step_groups(truth, res)
+            steps = list(zip(groups, step_heights(res, list(groups.values())), strict=True))
+        png = _save(plot_plan_view(res, truth=truth), fig_dir / f"plan_sim_{name}.png")
+        sims.append((name, truth, res, acc, steps, wall, png))
+        print(f"sim {name:11s} {len(res.facets):3d} facets  {res.runtime_s:5.1f} s", flush=True)
+
+    total = time.perf_counter() - t_start
+    text = _page(real, stair, ref, sims, (fit_png, detail_png, meas_png, overlay_png), total, seed)
+    with atomic_path(docs_dir / "results.md") as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    summary = {
+        name: {
+            "facets": len(res.facets),
+            "ceiling_m": res.ceiling.height_m if res.ceiling else None,
+            "runtime_s": res.runtime_s,
+            "max_rhat": _max_rhat(res),
+        }
+        for name, _, res, *_ in real
+    }
+    with atomic_path(work_dir / "summary.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    print(f"wrote {docs_dir / 'results.md'} and {len(list(fig_dir.glob('*.png')))} figures")
+    print(f"total {total:.0f} s")
+
+
+def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
+    fit_png, detail_png, meas_png, overlay_png = pngs
+    L: list[str] = []
+    add = L.append
+    today = datetime.date.today().isoformat()
+    add("# Results: erti on the 2020 data and on simulations")
+    add("")
+    add("<!-- Generated by studies/real_data.py; do not edit by hand, rerun the script. -->")
+    add("")
+    add(
+        "This page shows what `erti reconstruct` makes of the real 2020 measurements (Rapp et "
+        "al., Nat. Commun. 11, 5929) at its **default settings** (the 2020 reference's budget: "
+        "3000 moves per wedge per level, two resolution levels, two chains in parallel), "
+        f"seed {seed}, how it compares with the authors' own reconstruction of the staircase, "
+        "and how accurate it is on simulated rooms whose truth is known. Every number and "
+        "figure below is regenerated by the first command; the second times the staircase "
+        "reconstruction."
+    )
+    add("")
+    add("```sh")
+    add("python studies/real_data.py          # this page and docs/figures/ (~3-5 min, 2 cores)")
+    add("python benchmarks/reconstruct.py     # timing of staircase_30s (cold, warm, profile)")
+    add("```")
+    add("")
+    add(
+        f"Generated {today} from erti revision {_git_revision()}, in {total_s:.0f} s "
+        f"(machine: {os.cpu_count()} cores, shared). Runtimes are wall times of the "
+        "reconstruction itself (`runtime_s` in the result), which vary with the load of the "
+        "machine."
+    )
+    add("")
+
+    # --- real data summary
+    add("## The 30 s experimental files")
+    add("")
+    add(
+        "| scene | spots | wedges used | facets (p ≥ 0.9) | faint facets | ceiling (m) "
+        "| runtime (s) | max split R-hat | notes |"
+    )
+    add("|:---|---:|---:|---:|---:|---:|---:|---:|:---|")
+    for name, meas, res, _wall, _p, _s in real:
+        c = res.ceiling
+        sure = sum(f.existence_probability >= 0.9 for f in res.facets)
+        ceiling = f"{c.height_m:.2f} ± {c.height_std_m:.2f}" if c else "–"
+        notes = "; ".join(res.diagnostics.get("notes", [])) or ""
+        rhat = _max_rhat(res)
+        add(
+            f"| {name} | {meas.num_spots} | {len(res.wedges)} | {len(res.facets)} ({sure}) "
+            f"| {len(_faint(res))} | {ceiling} | {res.runtime_s:.1f} | {_fmt(rhat)} | {notes} |"
+        )
+    add("")
+    add(
+        "*p ≥ 0.9*: facets with posterior existence probability at least 0.9. *Faint*: "
+        f"albedo below {FAINT_ALBEDO_RATIO:g} × the file's median facet albedo (see the "
+        "notes at the end). "
+        "*Ceiling* is the MAP ceiling height ± the posterior standard deviation over both "
+        "chains' samples; *max split R-hat* is the worst of the split R-hat of the number "
+        "of facets, the ceiling height and the log posterior across the two chains (1 means "
+        "the chains agree; above ~1.1 they explored different regions, so the ± values "
+        "understate the real uncertainty)."
+    )
+    add("")
+
+    # --- staircase
+    ref_c = ref.ceiling
+    add("## Staircase (staircase_30s) in detail")
+    add("")
+    add(
+        "The hidden room holds a staircase of three steps, 30, 60 and 90 cm tall, about "
+        "1.1 m from the edge. The authors' reconstruction of the same file "
+        "(`reference_out_staircase_30s.mat`, their MATLAB code with its defaults) is read "
+        "with `erti.io.reference2020.read_reference_reconstruction`; it is a result, not "
+        "ground truth."
+    )
+    add("")
+    add(
+        f"* **Ceiling**: erti {stair.ceiling.height_m:.2f} ± {stair.ceiling.height_std_m:.2f} m"
+        f", authors {ref_c.height_m:.2f} m (no uncertainty in their file)."
+    )
+    add(
+        f"* **Facets**: erti {len(stair.facets)}, authors {len(ref.facets)}, in "
+        f"{len(stair.wedges)} wedges."
+    )
+    add(
+        f"* **Runtime**: erti {stair.runtime_s:.1f} s wall (2 chains on 2 cores); the authors' "
+        f"file records {ref.runtime_s:.0f} s CPU (`elapsed_time`), about 300 s wall on a "
+        "2-core machine."
+    )
+    add("")
+    add("### Step heights")
+    add("")
+    step_rows, steps = _step_table(stair, ref)
+    add(
+        "How the steps are found (`erti.steps`): a wedge's *low facet* is its nearest facet "
+        "between 0.8 and 1.5 m from the edge and less than 1.5 m tall. The wedges with a "
+        "low facet, in wedge order, are split into three runs of consecutive wedges (at "
+        "least two each) by choosing the split points that minimise the summed absolute "
+        "deviation of the heights from their run's median (exhaustive search). A step's "
+        "height is the median of its wedges' low-facet heights (the mean is in brackets). "
+        "The split is done on the authors' reconstruction (their low facets, wedges "
+        f"{steps['authors_wedges'][0][0]}–{steps['authors_wedges'][-1][-1]}), and erti is "
+        "measured on the same wedges, so both answer the same question; erti's own split "
+        "of its own low facets is in the last column."
+    )
+    add("")
+    L.extend(step_rows)
+    add("")
+    add(
+        "The paper's 41.1, 54.3, 92.1 cm are from the authors' run for the paper; their "
+        "published output file, split by the rule above, gives the numbers in the third "
+        "column (the two differ a little; the split rule here is ours, not theirs)."
+    )
+    add("")
+    add("### Plan view: erti and the authors")
+    add("")
+    add(f"![erti and the authors' facets, staircase_30s](figures/{overlay_png})")
+    add("")
+    add(
+        "Coloured segments: erti's facets (colour = height, opacity = existence probability, "
+        "faint band = ±1 posterior std of the range). Orange dashed: the authors' facets. "
+        "The authors' file does not record the sign of each facet's orientation, so their "
+        "segments are drawn with a positive (counter-clockwise) rotation; their tilt may be "
+        "mirrored, their range is not affected."
+    )
+    add("")
+    add("### Wedge by wedge")
+    add("")
+    wedge_rows, flagged = _wedge_table(stair, ref)
+    add(
+        "Nearest facet per wedge (erti: posterior mean ± std; authors: their MAP). Wedge 0 "
+        "is at azimuth ~180° (the open side, −x), the last wedge next to the occluding "
+        f"wall. `**` marks wedges where the two nearest facets differ by more than "
+        f"{100 * DISAGREE_M:.0f} cm or only one reconstruction has a facet "
+        f"({len(flagged)} of {len(stair.wedges)}: {', '.join(map(str, flagged)) or 'none'})."
+    )
+    add("")
+    add("<details><summary>Table (44 rows)</summary>")
+    add("")
+    L.extend(wedge_rows)
+    add("")
+    add("</details>")
+    add("")
+    add("### Figures of the erti reconstruction")
+    add("")
+    add("![erti plan view, staircase_30s](figures/plan_staircase_30s.png)")
+    add("")
+    add("![erti 3D scene, staircase_30s](figures/scene3d_staircase_30s.png)")
+    add("")
+    add(
+        "The fit: each panel is one wedge's difference signal `y_k = m_{k+1} - m_k` "
+        "(64 ps bins) with its ±1σ noise band, and the model of erti's facets and ceiling."
+    )
+    add("")
+    add(f"![fit, staircase_30s](figures/{fit_png})")
+    add("")
+    add(
+        "The same for six wedges, readable: the open side (wedge 5), the three steps "
+        "(10, 14, 18), the back wall (30) and next to the occluding wall (42). Dotted lines: "
+        "erti's facets, labelled with their heights."
+    )
+    add("")
+    add(f"![fit of six wedges, staircase_30s](figures/{detail_png})")
+    add("")
+    add("The measurement: counts per spot and bin (log scale).")
+    add("")
+    add(f"![measurement, staircase_30s](figures/{meas_png})")
+    add("")
+
+    # --- other real scenes
+    add("## The other scenes")
+    add("")
+    for name, _meas, res, _wall, plan, scene in real:
+        if name == "staircase":
+            continue
+        add(f"### {name}_30s")
+        add("")
+        add(
+            f"{len(res.facets)} facets in {len(res.wedges)} wedges, ceiling "
+            f"{res.ceiling.height_m:.2f} m, {res.runtime_s:.1f} s."
+        )
+        add("")
+        add(f"![plan view, {name}_30s](figures/{plan}) ")
+        add(f"![3D scene, {name}_30s](figures/{scene})")
+        add("")
+
+    # --- simulations
+    add("## Simulated scenes (known truth)")
+    add("")
+    add(
+        "Each built-in scene is simulated at the calibrated 2020-like acquisition "
+        f"(`erti simulate NAME --seed {seed}`: brute-force renderer, 45 spots, 30 s, Poisson "
+        "noise) and reconstructed the same way. Scores from `erti.evaluate.evaluate` with a "
+        "10 cm tolerance: a wedge's nearest true surface is *recovered* if the wedge's "
+        "nearest facet lies within 10 cm of it; a facet is *spurious* if no true surface "
+        "of its wedge lies within 10 cm. *Surfaces behind found*: true surfaces more than "
+        "30 cm behind a wedge's nearest one (a wall behind a step or the cylinder, a step's "
+        "side) that have a facet within 10 cm; some of them are entirely hidden, so not "
+        "all can be found."
+    )
+    add("")
+    add(
+        "| scene | facets | recovered (≤ 10 cm) | spurious | median abs. range error (cm) "
+        "| surfaces behind found | ceiling erti / truth (m) | runtime (s) | max split R-hat |"
+    )
+    add("|:---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, truth, res, acc, _steps, _wall, _png in sims:
+        err = acc.range_errors_m[np.isfinite(acc.range_errors_m)]
+        med = 100 * float(np.median(np.abs(err))) if err.size else math.nan
+        tc = truth.ceiling.height_m if truth.ceiling else math.nan
+        add(
+            f"| {name} | {acc.num_facets} | {100 * acc.recovered_fraction:.0f} % "
+            f"| {100 * acc.spurious_fraction:.0f} % | {_fmt(med, '.1f')} "
+            f"| {' / '.join(map(str, _behind(res, truth)))} "
+            f"| {res.ceiling.height_m:.2f} / {tc:.2f} | {res.runtime_s:.1f} "
+            f"| {_fmt(_max_rhat(res))} |"
+        )
+    add("")
+    for name, _truth, _res, _acc, sim_steps, _wall, _png in sims:
+        if not sim_steps:
+            continue
+        add(
+            f"Simulated {name}: step heights. The wedges of each step are those whose "
+            "bisector first hits that step's front in the truth (`erti.steps."
+            "truth_step_groups`); the height is the median of erti's low facets there."
+        )
+        add("")
+        add("| true step | wedges | erti (median) | erti (mean) | wedges with a low facet |")
+        add("|---:|:---|---:|---:|---:|")
+        for h, s in sim_steps:
+            add(
+                f"| {100 * h:.0f} cm | {s.wedges[0]}–{s.wedges[-1]} | "
+                f"{_fmt(100 * s.height_m, '.1f')} cm | {_fmt(100 * s.mean_height_m, '.1f')} cm "
+                f"| {s.num_facets} of {len(s.wedges)} |"
+            )
+        add("")
+    for name, *_rest, png in sims:
+        add(f"![simulated {name}: plan view with the truth in red](figures/{png})")
+        add("")
+
+    # --- notes
+    add("## What does not work well")
+    add("")
+    L.extend(_notes(real, stair, ref, flagged, steps, sims))
+    add("")
+    return "\n".join(L)
+
+
+def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
+    """Observations; the numbers are recomputed on every run (see also the figures)."""
+    out = []
+    bad = [(n, _max_rhat(r)) for n, _m, r, *_ in real if _max_rhat(r) > 1.1]
+    if bad:
+        out.append(
+            "* **The two chains often disagree.** Max split R-hat above 1.1 for "
+            + ", ".join(f"{n} ({v:.2f})" for n, v in bad)
+            + ". The chains settle in different local modes (different ceiling heights, "
+            "which move rarely, and different numbers of facets), so the ± values in the "
+            "tables are within-mode spreads and understate the real uncertainty. Longer "
+            "runs or more chains would be needed for trustworthy error bars."
+        )
+    faint = []
+    for n, _m, r, *_ in real:
+        fs = _faint(r)
+        if fs:
+            ws = sorted({f.wedge for f in fs})
+            d = [f.distance_m for f in fs]
+            h = [f.height_m for f in fs]
+            faint.append(
+                f"{n}: {len(fs)} in wedges {ws[0]}–{ws[-1]}, {min(d):.1f}–{max(d):.1f} m "
+                f"away, {min(h):.1f}–{max(h):.1f} m tall"
+            )
+    if faint:
+        out.append(
+            "* **Faint short facets near the edge on the open side.** Several files get "
+            f"facets with an albedo below {FAINT_ALBEDO_RATIO:g} × their median — "
+            + "; ".join(faint)
+            + ". In an empty room they cannot be objects; where they sit in the first "
+            "wedges (the open side) close to the edge they look like the sampler "
+            "explaining a small systematic residual of the difference signals with "
+            "nearly invisible facets (the fit figure shows data dipping below zero right "
+            "after strong returns, which no non-negative facet can produce). They show as "
+            "faint purple segments in the plan views. A floor on the albedo, or a larger "
+            "`min_delta_loglik`, would remove them."
+        )
+    mine, theirs = _nearest(stair), _nearest(ref)
+    diffs = [
+        (k, mine[k].distance_m - theirs[k].distance_m) for k in flagged if k in mine and k in theirs
+    ]
+    if flagged:
+        text = (
+            f"* **Staircase: erti and the authors disagree on the nearest surface in "
+            f"{len(flagged)} of {len(stair.wedges)} wedges**"
+        )
+        if diffs:
+            text += ": " + ", ".join(f"wedge {k} ({100 * d:+.0f} cm)" for k, d in diffs)
+        text += "."
+        extra = [
+            k
+            for k in flagged
+            if k in mine
+            and mine[k].height_m < 1.5
+            and (k not in theirs or theirs[k].height_m >= 1.5)
+        ]
+        if extra:
+            text += (
+                " In wedges "
+                + ", ".join(map(str, extra))
+                + " the difference is an extra short facet of erti's in front of the wall "
+                "(heights "
+                + ", ".join(f"{100 * mine[k].height_m:.0f}" for k in extra)
+                + " cm, albedos "
+                + ", ".join(f"{mine[k].albedo:.2f}" for k in extra)
+                + ", existence probabilities "
+                + ", ".join(f"{mine[k].existence_probability:.2f}" for k in extra)
+                + "); erti's wall behind it is where the authors' is (see the overlay). "
+                "Where those facets are faint they are the artefact above; they also pull "
+                "erti's own step split towards the open side (last column of the step "
+                "table), which is why the table measures erti on the authors' step wedges."
+            )
+        rest = [(k, d) for k, d in diffs if k not in extra]
+        if rest:
+            lo, hi = min(100 * d for _, d in rest), max(100 * d for _, d in rest)
+            text += (
+                " In wedges "
+                + ", ".join(str(k) for k, _ in rest)
+                + f" the nearest facets differ by {lo:+.0f} to {hi:+.0f} cm (erti minus "
+                "authors)."
+            )
+        out.append(text)
+    # the wall behind the steps: the second surface in the authors' step wedges
+    behind = []
+    for g in steps["authors_wedges"]:
+        for k in g:
+            a = sorted(f.distance_m for f in stair.facets if f.wedge == k)
+            b = sorted(f.distance_m for f in ref.facets if f.wedge == k)
+            if len(a) > 1 and len(b) > 1 and abs(a[1] - b[1]) > 0.2:
+                behind.append(f"{k} ({a[1]:.2f} vs {b[1]:.2f} m)")
+    if behind:
+        out.append(
+            "* **Behind the steps** the two reconstructions put the back wall at different "
+            "ranges (erti vs authors, second facet of the wedge): "
+            + ", ".join(behind)
+            + ". The lower part of that wall is hidden by the steps, so it returns little "
+            "light; erti models this partial occlusion, the 2020 code does not, and "
+            "neither is ground truth."
+        )
+    tall = [f.height_m for f in stair.facets if f.height_m > 1.5]
+    capped = sum(abs(f.height_m - ref.ceiling.height_m) < 0.02 for f in ref.facets)
+    if tall:
+        out.append(
+            f"* **Wall heights are loosely determined.** erti's walls in staircase_30s "
+            f"range from {min(tall):.1f} to {max(tall):.1f} m from wedge to wedge (the "
+            "room's walls surely reach the ceiling): the top of a wall and the ceiling "
+            "near it return light at nearly the same time. The authors' code has "
+            f"{capped} of its {len(ref.facets)} facets exactly at its ceiling height."
+        )
+    missed = []
+    for name, truth, res, _acc, *_ in sims:
+        found, total = _behind(res, truth)
+        if total and found < total:
+            missed.append(f"{name} {total - found} of {total}")
+    if missed:
+        out.append(
+            "* **Simulations: surfaces behind a nearer one are often missed** ("
+            + ", ".join(missed)
+            + " have no facet within 10 cm): the upper part of the back wall behind the "
+            "cylinder, the steps' sides, a wall seen past a corner. Their light is weak and "
+            "arrives with the nearer surface's tail; some are entirely hidden."
+        )
+    people = []
+    for n, _m, r, *_ in real:
+        if n.startswith("mannequin"):
+            h = [f.height_m for f in r.facets if f.distance_m < 2.0 and f.height_m < 2.0]
+            h_sure = [
+                f.height_m
+                for f in r.facets
+                if f.distance_m < 2.0 and f.height_m < 2.0 and f not in _faint(r)
+            ]
+            if h_sure:
+                people.append(f"{n} {min(h_sure):.1f}–{max(h_sure):.1f} m")
+            elif h:
+                people.append(f"{n} {min(h):.1f}–{max(h):.1f} m")
+    text = (
+        "* Albedos are relative to a data scale estimated per file, so they are not "
+        "comparable between files, nor with the authors' albedos."
+    )
+    if people:
+        text += (
+            " The mannequins' facets (nearer than 2 m, not faint) are "
+            + ", ".join(people)
+            + " tall, less than a standing adult; a mannequin is narrow and rounded, not a "
+            "wall, and we have no ground truth to say how wrong that is."
+        )
+    out.append(text)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="folder of the 2020 data")
+    parser.add_argument("--docs", type=Path, default=REPO_ROOT / "docs", help="output docs folder")
+    parser.add_argument(
+        "--work", type=Path, default=REPO_ROOT / "build" / "real_data", help="scratch folder"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--reuse",
+        action="store_true",
+        help="reuse reconstructions already in the scratch folder (only redraw the page)",
+    )
+    args = parser.parse_args(argv)
+    global REUSE
+    REUSE = args.reuse
+    run(args.data, args.docs, args.work, args.seed)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
