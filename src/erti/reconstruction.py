@@ -225,9 +225,13 @@ class Reconstruction:
                 f"{source}: malformed reconstruction ({type(exc).__name__}: {exc})"
             ) from None
         num_wedges = len(wedges)
+        indices = {w.index for w in wedges}
         for f in facets:
-            if not 0 <= f.wedge < num_wedges:
-                raise ErtiError(f"{source}: facet in wedge {f.wedge}, but only {num_wedges} wedges")
+            if f.wedge not in indices:
+                raise ErtiError(
+                    f"{source}: a facet lies in wedge {f.wedge}, which is not among the "
+                    f"{num_wedges} wedges listed"
+                )
         return cls(
             input=str(d.get("input", "")),
             wedges=wedges,

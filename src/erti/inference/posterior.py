@@ -125,6 +125,37 @@ def _wedge_gaussian(
     return model_loglik(model, phys, nk, ceil_h, ceil_a, g, t0, bw, irf, y, w, gain, work)
 
 
+def log_bessel_i(order: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``log I_v(x)`` of the modified Bessel function, stable for large orders.
+
+    ``log(ive(v, x)) + x`` (``scipy.special.ive``) where that is finite; where ``ive``
+    underflows (order far above ``x``, e.g. ``v^2 / x > ~1400``) the uniform asymptotic
+    (Debye) expansion with its first two correction terms, Abramowitz & Stegun 9.7.7:
+    ``I_v(v z) ~ exp(v eta) / (sqrt(2 pi v) (1 + z^2)^(1/4)) (1 + u1(t)/v + u2(t)/v^2)``,
+    ``eta = sqrt(1 + z^2) + log(z / (1 + sqrt(1 + z^2)))``, ``t = 1 / sqrt(1 + z^2)``.
+    """
+    order = np.asarray(order, dtype=float)
+    x = np.asarray(x, dtype=float)
+    with np.errstate(divide="ignore"):
+        out = np.log(special.ive(order, x)) + x
+    bad = ~np.isfinite(out) & (order > 0) & (x > 0)
+    if np.any(bad):
+        v, xb = order[bad], x[bad]
+        z = xb / v
+        root = np.sqrt(1.0 + z * z)
+        eta = root + np.log(z / (1.0 + root))
+        t = 1.0 / root
+        u1 = (3.0 * t - 5.0 * t**3) / 24.0
+        u2 = (81.0 * t**2 - 462.0 * t**4 + 385.0 * t**6) / 1152.0
+        out[bad] = (
+            v * eta
+            - 0.5 * np.log(2.0 * np.pi * v)
+            - 0.5 * np.log(root)
+            + np.log1p(u1 / v + u2 / v**2)
+        )
+    return out
+
+
 def _gamma_logpdf(x: float, shape: float, scale: float) -> float:
     if x <= 0:
         return -math.inf
@@ -239,9 +270,7 @@ class Posterior:
         mu_l = self._mu_lower[k][gate]
         mu_u = np.maximum(mu_l + mean[gate], 1e-3)
         x = 2.0 * np.sqrt(mu_u * mu_l)
-        with np.errstate(divide="ignore"):
-            log_i = np.log(special.ive(np.abs(y), x)) + x
-        lp = -(mu_u + mu_l) + 0.5 * y * np.log(mu_u / mu_l) + log_i
+        lp = -(mu_u + mu_l) + 0.5 * y * np.log(mu_u / mu_l) + log_bessel_i(np.abs(y), x)
         return float(np.sum(lp))
 
     # --- prior ----------------------------------------------------------------------

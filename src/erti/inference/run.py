@@ -317,6 +317,7 @@ def _result(
     for f in stats:
         k = f["wedge"]
         dist, height, albedo, phi = (float(x) for x in f["mean"])
+        height = min(height, float(state.ceiling_height_m))  # capped at the reported ceiling
         lo, hi = d.wedge_edges_rad[k]
         p0, p1 = facet_endpoints(dist, phi, float(lo), float(hi))
         facets.append(

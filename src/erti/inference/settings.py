@@ -284,7 +284,13 @@ class ReconstructionSettings:
             elif isinstance(default, str) and not isinstance(value, str):
                 raise ErtiError(f"{source}: {key} must be a string, got {value!r}")
             kwargs[key] = value
-        settings = dataclasses.replace(defaults, **kwargs) if kwargs else defaults
+        try:
+            settings = dataclasses.replace(defaults, **kwargs) if kwargs else defaults
+        except ErtiError as exc:  # raised by __post_init__ with the generic source name
+            message = str(exc)
+            if message.startswith("settings: "):
+                message = message[len("settings: ") :]
+            raise ErtiError(f"{source}: {message}") from None
         settings.validate(source)
         return settings
 
