@@ -10,7 +10,7 @@ step heights (:mod:`erti.steps`). Then it simulates the four built-in scenes
 (``erti simulate NAME --seed 0``), reconstructs them the same way and scores them
 against their ground truth (:func:`erti.evaluate.evaluate`).
 
-Run from the repo root: ``.venv/bin/python studies/real_data.py`` (about 3-5 minutes on
+Run from the repo root: ``.venv/bin/python studies/real_data.py`` (a few minutes on
 2 cores). Writes ``docs/results.md`` and ``docs/figures/*.png``; the reconstructions
 (JSON) and simulated measurements go to ``build/real_data/`` (not committed).
 """
@@ -413,7 +413,7 @@ def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
     )
     add("")
     add("```sh")
-    add("python studies/real_data.py          # this page and docs/figures/ (~3-5 min, 2 cores)")
+    add("python studies/real_data.py          # this page and docs/figures/ (a few minutes)")
     add("python benchmarks/reconstruct.py     # timing of staircase_30s (cold, warm, profile)")
     add("```")
     add("")
