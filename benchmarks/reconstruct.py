@@ -23,8 +23,10 @@ Prints only; never asserts on time.
 from __future__ import annotations
 
 import argparse
+import atexit
 import os
 import platform
+import shutil
 import statistics
 import sys
 import tempfile
@@ -219,7 +221,9 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --repeats must be >= 1", file=sys.stderr)
         return 2
     if args.fresh_cache:
-        os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="erti-numba-")
+        cache_dir = tempfile.mkdtemp(prefix="erti-numba-")
+        atexit.register(shutil.rmtree, cache_dir, ignore_errors=True)
+        os.environ["NUMBA_CACHE_DIR"] = cache_dir
 
     t = time.perf_counter()
     from erti.inference.run import reconstruct
