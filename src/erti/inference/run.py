@@ -34,6 +34,7 @@ from erti.inference.sampler import ChainResult, run_chain
 from erti.inference.settings import ReconstructionSettings
 from erti.inference.state import State
 from erti.inference.summary import (
+    coherent_estimates,
     facet_statistics,
     postprocess_map,
     split_rhat,
@@ -188,7 +189,8 @@ def _summary_level(post: Posterior, chains: list[ChainResult], s: Reconstruction
         best.map_state, post, min_height_m=s.min_height_m, min_delta_loglik=s.min_delta_loglik
     )
     stats = facet_statistics(state, post, chains, match_radius_m=s.match_radius_m)
-    return best, state, stats
+    fallback = coherent_estimates(stats, post, state, s.max_mean_loglik_loss)
+    return best, state, stats, fallback
 
 
 def reconstruct(
@@ -277,12 +279,17 @@ def reconstruct(
     fine_data = levels[-1][0]
     post = build_posterior(fine_data, s)
     fine_chains = [o["levels"][-1] for o in outs]
-    best, state, stats = _summary_level(post, fine_chains, s)
+    best, state, stats, fallback = _summary_level(post, fine_chains, s)
     if samples_path is not None:
         from erti.inference.samples import write_samples
 
         write_samples(samples_path, fine_chains, post, wedge_offset=offset)
     runtime = time.perf_counter() - t_start
+    notes += [
+        f"wedge {int(fine_data.wedge_index[k]) + offset}: posterior means did not fit, "
+        "MAP values reported"
+        for k in fallback
+    ]
     return _result(
         measurement,
         meas,

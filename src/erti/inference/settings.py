@@ -117,6 +117,9 @@ class ReconstructionSettings:
     match_radius_m : float
         A posterior sample's facet in the same wedge within this range of a MAP facet
         counts as the same facet (existence probability, posterior std).
+    max_mean_loglik_loss : float
+        Facets are reported at their posterior means, unless in their wedge the means fit
+        worse than the MAP values by more than this log-likelihood (then the MAP values).
     """
 
     iterations: int = 3000
@@ -171,6 +174,7 @@ class ReconstructionSettings:
     min_height_m: float = 0.1
     min_delta_loglik: float = 2.0
     match_radius_m: float = 0.2
+    max_mean_loglik_loss: float = 10.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -220,6 +224,7 @@ class ReconstructionSettings:
             "mark_step_std",
             "ceiling_step_std",
             "match_radius_m",
+            "max_mean_loglik_loss",
         ):
             value = getattr(self, key)
             need(

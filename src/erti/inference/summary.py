@@ -160,6 +160,51 @@ def facet_statistics(
     return out
 
 
+def to_transformed(phys: np.ndarray, post: Posterior) -> np.ndarray:
+    """Physical rows ``[distance_m, height_m, albedo, phi]`` back to ``[t, a, h, o]``."""
+    d, phi_max = post.data, post.prior.orientation_max_rad
+    phys = np.asarray(phys, float).reshape(-1, 4)
+    lim = 0.999 * phi_max
+    return np.column_stack(
+        [
+            (phys[:, 0] - d.min_range_m) / d.range_step_m,
+            np.log(np.maximum(phys[:, 2], 1e-12)),
+            np.log(np.maximum(phys[:, 1], 1e-12)),
+            np.arctanh(np.clip(phys[:, 3], -lim, lim) / phi_max),
+        ]
+    )
+
+
+def coherent_estimates(
+    stats: list[dict], post: Posterior, state: State, max_loss: float
+) -> list[int]:
+    """Fall back to the MAP values in wedges where the posterior means do not fit.
+
+    A posterior mean over samples that mix two modes (e.g. a faint facet at two ranges)
+    can describe no configuration the data support. For each wedge the log-likelihood of
+    its facets at their posterior means is compared with that of the MAP values; where
+    it is lower by more than ``max_loss``, the wedge's facets report their MAP values
+    (``stats`` is changed in place). Returns the wedges where that happened.
+    """
+    fallback = []
+    for k in range(post.data.num_wedges):
+        entries = [f for f in stats if f["wedge"] == k]
+        if not entries:
+            continue
+        h, a = state.ceiling_height_m, state.ceiling_albedo
+        ll_mean = post.wedge_loglik(
+            k, to_transformed(np.array([f["mean"] for f in entries]), post), h, a
+        )
+        ll_map = post.wedge_loglik(
+            k, to_transformed(np.array([f["map"] for f in entries]), post), h, a
+        )
+        if ll_mean < ll_map - max_loss:
+            for f in entries:
+                f["mean"] = f["map"].copy()
+            fallback.append(k)
+    return fallback
+
+
 def _harmonise_signs(facets: list[dict], post: Posterior) -> None:
     """Undecided orientation signs follow the neighbours' absolute normal direction."""
     bis = post.data.bisectors_rad
