@@ -32,21 +32,32 @@ def wedge_signals_for(result: Reconstruction, measurement: Measurement):
     meas = preprocess.rebin_time(measurement, factor) if factor > 1 else measurement
     signals = preprocess.difference(meas)
     num_wedges = np.asarray(signals.y).shape[0]
-    if num_wedges != len(result.wedges):
+    index = [w.index for w in result.wedges]
+    if not index or min(index) < 0 or max(index) >= num_wedges:
         raise ErtiError(
-            f"{measurement.provenance.source}: {num_wedges} wedges in the data but "
-            f"{len(result.wedges)} in the reconstruction {result.input!r}"
+            f"{measurement.provenance.source}: {num_wedges} wedges in the data but the "
+            f"reconstruction {result.input!r} has wedges {min(index, default=0)}.."
+            f"{max(index, default=0)}"
         )
-    return signals
+    # a reconstruction may leave wedges out (a corrupted first wedge): keep its wedges
+    return (
+        preprocess.select_wedges(signals, np.asarray(index)) if len(index) < num_wedges else signals
+    )
 
 
 def model_transients(
-    result: Reconstruction, first_bin_s: float, bin_width_s: float, num_bins: int
+    result: Reconstruction,
+    first_bin_s: float,
+    bin_width_s: float,
+    num_bins: int,
+    measured_irf: np.ndarray | None = None,
 ) -> np.ndarray:
     """Each wedge's model transient (1/m^2) under ``result.model``'s settings.
 
-    Uses ``width_factor`` (default 1) and, if ``irf_fwhm_s`` is set, a Gaussian IRF of
-    that width (:func:`erti.irf.gaussian_irf`).
+    Uses ``width_factor`` (default 1) and the instrument response the reconstruction
+    used: the measurement's own (``measured_irf``, at ``bin_width_s``) when
+    ``result.model["irf_from_measurement"]``, else a Gaussian of ``irf_fwhm_s`` if set
+    (:func:`erti.irf.gaussian_irf`).
 
     Returns
     -------
@@ -59,6 +70,8 @@ def model_transients(
     width_factor = float(model.get("width_factor") or 1.0)
     fwhm = model.get("irf_fwhm_s")
     irf = gaussian_irf(float(fwhm), bin_width_s) if fwhm else None
+    if model.get("irf_from_measurement") and measured_irf is not None:
+        irf = measured_irf
     ceiling = None if result.ceiling is None else (result.ceiling.height_m, result.ceiling.albedo)
     out = np.zeros((len(result.wedges), num_bins))
     for k, w in enumerate(result.wedges):
@@ -117,7 +130,9 @@ def plot_fit(
     var = np.asarray(signals.variance, dtype=float)
     num_wedges, num_bins = y.shape
     r = np.asarray(signals.bin_centers_range_m())
-    transients = model_transients(result, signals.first_bin_s, signals.bin_width_s, num_bins)
+    transients = model_transients(
+        result, signals.first_bin_s, signals.bin_width_s, num_bins, signals.irf
+    )
 
     gain_value: Any = result.model.get("gain")
     if gain_value is None:
