@@ -32,17 +32,17 @@ def wedge_signals_for(result: Reconstruction, measurement: Measurement):
     meas = preprocess.rebin_time(measurement, factor) if factor > 1 else measurement
     signals = preprocess.difference(meas)
     num_wedges = np.asarray(signals.y).shape[0]
-    index = [w.index for w in result.wedges]
-    if not index or min(index) < 0 or max(index) >= num_wedges:
+    index = np.array([w.index for w in result.wedges])
+    left_out = bool(result.model.get("spots_left_out"))
+    if left_out and index.size and index.min() >= 0 and index.max() < num_wedges:
+        # the reconstruction left a corrupted first wedge out: show the wedges it kept
+        return preprocess.select_wedges(signals, index)
+    if num_wedges != len(result.wedges):
         raise ErtiError(
-            f"{measurement.provenance.source}: {num_wedges} wedges in the data but the "
-            f"reconstruction {result.input!r} has wedges {min(index, default=0)}.."
-            f"{max(index, default=0)}"
+            f"{measurement.provenance.source}: {num_wedges} wedges in the data but "
+            f"{len(result.wedges)} in the reconstruction {result.input!r}"
         )
-    # a reconstruction may leave wedges out (a corrupted first wedge): keep its wedges
-    return (
-        preprocess.select_wedges(signals, np.asarray(index)) if len(index) < num_wedges else signals
-    )
+    return signals
 
 
 def model_transients(
@@ -168,7 +168,15 @@ def plot_fit(
         for f in result.facets:
             if f.wedge == result.wedges[k].index:
                 ax.axvline(f.distance_m, color="tab:blue", lw=0.5, ls=":")
-        ax.text(0.97, 0.9, f"w{k}", transform=ax.transAxes, ha="right", va="top", fontsize=7)
+        ax.text(
+            0.97,
+            0.9,
+            f"w{result.wedges[k].index}",
+            transform=ax.transAxes,
+            ha="right",
+            va="top",
+            fontsize=7,
+        )
         ax.tick_params(labelsize=6)
         ax.set_xlim(float(r[0]), max_range_m)
     # Panels above an empty grid slot are the lowest of their column: label their x axis.
