@@ -437,7 +437,14 @@ def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
         c = res.ceiling
         sure = sum(f.existence_probability >= 0.9 for f in res.facets)
         ceiling = f"{c.height_m:.2f} ± {c.height_std_m:.2f}" if c else "–"
-        notes = "; ".join(res.diagnostics.get("notes", [])) or ""
+        raw = res.diagnostics.get("notes", [])
+        fallback = [n for n in raw if "posterior means did not fit" in n]
+        notes = [n for n in raw if n not in fallback]
+        if fallback:
+            notes.append(
+                f"MAP values reported in {len(fallback)} wedges (posterior means fit worse)"
+            )
+        notes = "; ".join(notes)
         rhat = _max_rhat(res)
         add(
             f"| {name} | {meas.num_spots} | {len(res.wedges)} | {len(res.facets)} ({sure}) "

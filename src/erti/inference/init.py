@@ -212,9 +212,7 @@ def prepare_level(
     gate_idx = np.flatnonzero(gate)
     r_gate_lo, r_gate_hi = centres_m[gate_idx[0]], centres_m[gate_idx[-1]]
     step = settings.range_step_m or _HALF_C * meas.bin_width_s
-    r_min = (
-        settings.min_range_m if settings.min_range_m is not None else max(0.05, r_gate_lo)
-    )
+    r_min = settings.min_range_m if settings.min_range_m is not None else max(0.05, r_gate_lo)
     r_max = settings.max_range_m if settings.max_range_m is not None else r_gate_hi
     if not r_max > r_min:
         raise ErtiError(f"range window is empty: min {r_min:.3f} m, max {r_max:.3f} m")
