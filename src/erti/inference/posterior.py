@@ -212,25 +212,16 @@ class Posterior:
         self, k: int, rows: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
     ) -> np.ndarray:
         """Expected differenced counts ``gain * u_k`` of wedge ``k`` (ndarray (T,), a copy)."""
-        d = self.data
         rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
         _wedge_model(
             rows,
             rows.shape[0],
-            ceiling_height_m,
-            ceiling_albedo,
-            d.model_half_angle_rad[k],
-            d.first_bin_s,
-            d.bin_width_s,
-            d.irf,
-            d.min_range_m,
-            d.range_step_m,
-            self.prior.orientation_max_rad,
+            *self._geometry(k, ceiling_height_m, ceiling_albedo),
             self._phys,
             self._model,
             self._work,
         )
-        return d.gain * self._model
+        return self.data.gain * self._model
 
     def wedge_loglik(
         self, k: int, rows: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
@@ -244,15 +235,7 @@ class Posterior:
                 _wedge_gaussian(
                     rows,
                     rows.shape[0],
-                    ceiling_height_m,
-                    ceiling_albedo,
-                    d.model_half_angle_rad[k],
-                    d.first_bin_s,
-                    d.bin_width_s,
-                    d.irf,
-                    d.min_range_m,
-                    d.range_step_m,
-                    self.prior.orientation_max_rad,
+                    *self._geometry(k, ceiling_height_m, ceiling_albedo),
                     d.y[k],
                     d.inv_var[k],
                     d.gain,
@@ -263,6 +246,21 @@ class Posterior:
             )
         mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
         return self._skellam(k, mean)
+
+    def _geometry(self, k: int, ceiling_height_m: float, ceiling_albedo: float) -> tuple:
+        """The forward-model arguments of wedge ``k`` shared by the kernels."""
+        d = self.data
+        return (
+            ceiling_height_m,
+            ceiling_albedo,
+            d.model_half_angle_rad[k],
+            d.first_bin_s,
+            d.bin_width_s,
+            d.irf,
+            d.min_range_m,
+            d.range_step_m,
+            self.prior.orientation_max_rad,
+        )
 
     def _skellam(self, k: int, mean: np.ndarray) -> float:
         gate = self._gate[k]

@@ -144,10 +144,14 @@ def run_chain(
             progress(it + 1)
     if map_lp == -math.inf:
         map_state, map_lp = state, lp
+    return _result(state, map_state, map_lp, tr_lp, tr_n, tr_c, samples, acceptance)
+
+
+def _result(final, map_state, map_lp, tr_lp, tr_n, tr_c, samples, acceptance) -> ChainResult:
     return ChainResult(
-        final=state,
+        final=final,
         map_state=map_state,
-        map_log_posterior=map_lp,
+        map_log_posterior=float(map_lp),
         trace_log_posterior=np.asarray(tr_lp),
         trace_num_facets=np.asarray(tr_n),
         trace_ceiling=np.asarray(tr_c).reshape(-1, 2),
@@ -272,13 +276,4 @@ def _run_compiled(posterior, state, plan, num_moves, rng, burn_in, thin, progres
     else:
         map_state, map_lp = as_state(map_F, map_n, map_ll, map_scalars), float(map_scalars[3])
     acceptance = {KINDS[i]: [int(a), int(t)] for i, (a, t) in enumerate(accept) if t > 0}
-    return ChainResult(
-        final=final,
-        map_state=map_state,
-        map_log_posterior=map_lp,
-        trace_log_posterior=np.asarray(tr_lp),
-        trace_num_facets=np.asarray(tr_n),
-        trace_ceiling=np.asarray(tr_c).reshape(-1, 2),
-        samples=samples,
-        acceptance=acceptance,
-    )
+    return _result(final, map_state, map_lp, tr_lp, tr_n, tr_c, samples, acceptance)
