@@ -19,13 +19,18 @@ import numpy as np
 from erti.inference.init import prepare_level
 from erti.inference.run import build_posterior, reconstruct
 from erti.inference.settings import ReconstructionSettings
+from erti.inference.summary import to_transformed
 from erti.io.read import read_measurement
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "erti2020"
 
 
 def fit_loglik(meas, result, settings) -> float:
-    """Gaussian log-likelihood of the reported facets + ceiling over all fine wedges."""
+    """Gaussian log-likelihood of the reported facets + ceiling over all fine wedges.
+
+    ``meas`` is the measurement as the reconstruction used it (a corrupted first spot
+    left out), so its wedge ``k`` is the result's wedge ``k + offset``.
+    """
     data, _ = prepare_level(
         meas,
         settings,
@@ -33,19 +38,15 @@ def fit_loglik(meas, result, settings) -> float:
         ceiling=(result.ceiling.height_m, result.ceiling.albedo),
     )
     post = build_posterior(data, settings)
+    offset = len(result.model["spots_left_out"])
     total = 0.0
     for k in range(data.num_wedges):
-        rows = [
-            [
-                (f.distance_m - data.min_range_m) / data.range_step_m,
-                np.log(max(f.albedo, 1e-6)),
-                np.log(f.height_m),
-                np.arctanh(f.orientation_rad / settings.orientation_max_rad),
-            ]
+        phys = [
+            [f.distance_m, f.height_m, f.albedo, f.orientation_rad]
             for f in result.facets
-            if f.wedge == int(data.wedge_index[k]) + (meas.num_wedges - data.num_wedges)
+            if f.wedge == int(data.wedge_index[k]) + offset
         ]
-        rows = np.array(rows, dtype=float).reshape(-1, 4)
+        rows = to_transformed(np.array(phys, dtype=float).reshape(-1, 4), post)
         total += post.wedge_loglik(k, rows, result.ceiling.height_m, result.ceiling.albedo)
     return total
 

@@ -125,27 +125,19 @@ def test_compiled_and_python_loops_are_the_same_chain():
     """Both drivers call the same kernels with the same random stream: same chain."""
     post = tiny_posterior()
     moves, weights = default_moves(post)
-    a = run_chain(
-        post,
-        post.empty_state(3.0, 2.0),
-        moves,
-        weights,
-        3000,
-        np.random.default_rng(3),
-        burn_in=100,
-        thin=50,
-        compiled=False,
-    )
-    b = run_chain(
-        post,
-        post.empty_state(3.0, 2.0),
-        moves,
-        weights,
-        3000,
-        np.random.default_rng(3),
-        burn_in=100,
-        thin=50,
-        compiled=True,
+    a, b = (
+        run_chain(
+            post,
+            post.empty_state(3.0, 2.0),
+            moves,
+            weights,
+            3000,
+            np.random.default_rng(3),
+            burn_in=100,
+            thin=50,
+            compiled=compiled,
+        )
+        for compiled in (False, True)
     )
     assert a.acceptance == b.acceptance
     assert a.map_log_posterior == pytest.approx(b.map_log_posterior, rel=1e-12)

@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         changes["chains"] = args.chains
     if changes:
         settings = ReconstructionSettings.from_mapping(
-            {**{k: v for k, v in settings.to_dict().items()}, **changes}, source="command line"
+            {**settings.to_dict(), **changes}, source="command line"
         )
     output = Path(args.output) if args.output else Path(Path(args.input).stem + ".erti.json")
     for path in (output, args.samples, args.report):

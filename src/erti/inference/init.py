@@ -46,17 +46,12 @@ class InitialGuess(NamedTuple):
         Best single-facet range per wedge (NaN where no facet stands out).
     facet_albedo : ndarray of shape (L,)
         Its least-squares albedo (relative to ``gain``).
-    scores : ndarray of shape (L, R)
-        Matched-filter scores on the analysis bin ranges ``score_range_m``.
-    score_range_m : ndarray of shape (R,)
     """
 
     ceiling_height_m: float
     ceiling_albedo: float
     facet_range_m: np.ndarray
     facet_albedo: np.ndarray
-    scores: np.ndarray
-    score_range_m: np.ndarray
 
 
 def _gate(counts: np.ndarray) -> np.ndarray:
@@ -293,7 +288,5 @@ def prepare_level(
         num_cells=G,
         log_candidates=np.ascontiguousarray(log_q),
     )
-    guess = InitialGuess(
-        float(ceil_h), float(ceil_albedo), facet_range, facet_albedo, scores, score_r
-    )
+    guess = InitialGuess(float(ceil_h), float(ceil_albedo), facet_range, facet_albedo)
     return data, guess

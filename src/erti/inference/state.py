@@ -43,14 +43,6 @@ class State(NamedTuple):
         """Total number of facets."""
         return int(self.n.sum())
 
-    def locate(self, r: int) -> tuple[int, int]:
-        """Wedge and row of the ``r``-th facet in wedge-major order (0 <= r < num_facets)."""
-        for k, m in enumerate(self.n):
-            if r < m:
-                return k, int(r)
-            r -= m
-        raise IndexError("facet index out of range")
-
     def wedge_rows(self, k: int) -> np.ndarray:
         """ndarray of shape (n[k], 4): wedge ``k``'s facet rows (a view)."""
         return self.F[k, : self.n[k]]
@@ -71,7 +63,3 @@ class State(NamedTuple):
         return self._replace(
             ceiling_height_m=height_m, ceiling_albedo=albedo, loglik=np.array(loglik, dtype=float)
         )
-
-    def facet_list(self) -> list[tuple[int, np.ndarray]]:
-        """``[(wedge, row), ...]`` for every facet (rows are copies)."""
-        return [(k, self.F[k, i].copy()) for k in range(self.n.shape[0]) for i in range(self.n[k])]
