@@ -25,7 +25,7 @@ from erti.inference.moves._kernels import (
     mark_kernel,
     shift_kernel,
 )
-from erti.inference.posterior import _wedge_gaussian
+from erti.inference.posterior import wedge_loglik_compiled
 from erti.inference.prior import _local
 
 __all__ = ["run_segment"]
@@ -42,25 +42,7 @@ def _gamma_logpdf(x, shape, scale):
 def _loglik(rows, nk, k, ceil_h, ceil_a, d, phi_max, use_lik, phys, model, work):
     if not use_lik:
         return 0.0
-    return _wedge_gaussian(
-        rows,
-        nk,
-        ceil_h,
-        ceil_a,
-        d.model_half_angle_rad[k],
-        d.first_bin_s,
-        d.bin_width_s,
-        d.irf,
-        d.min_range_m,
-        d.range_step_m,
-        phi_max,
-        d.y[k],
-        d.inv_var[k],
-        d.gain,
-        phys,
-        model,
-        work,
-    )
+    return wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, work)
 
 
 @numba.njit(cache=True)

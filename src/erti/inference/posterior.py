@@ -125,6 +125,51 @@ def _wedge_gaussian(
     return model_loglik(model, phys, nk, ceil_h, ceil_a, g, t0, bw, irf, y, w, gain, work)
 
 
+@numba.njit(cache=True)
+def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, work):
+    """Gaussian log-likelihood of wedge ``k`` of the level data ``d`` (compiled).
+
+    The one seam between the sampler loops and the likelihood: both the compiled loop
+    (:mod:`erti.inference.compiled`) and :meth:`Posterior.wedge_loglik` call it, so a
+    change of the likelihood (new nuisance terms, say) is made here alone.
+
+    Parameters
+    ----------
+    d : LevelData
+    k : int
+        Wedge index.
+    rows : ndarray of shape (>= nk, 4)
+        Transformed facet rows ``[t, a, h, o]`` of the wedge.
+    nk : int
+        Number of facets in ``rows``.
+    ceil_h, ceil_a : float
+        Ceiling height (m) and albedo.
+    phi_max : float
+        Orientation bound (rad).
+    phys, model, work : ndarray
+        Scratch arrays (facet rows in physical units, the model, forward-model work).
+    """
+    return _wedge_gaussian(
+        rows,
+        nk,
+        ceil_h,
+        ceil_a,
+        d.model_half_angle_rad[k],
+        d.first_bin_s,
+        d.bin_width_s,
+        d.irf,
+        d.min_range_m,
+        d.range_step_m,
+        phi_max,
+        d.y[k],
+        d.inv_var[k],
+        d.gain,
+        phys,
+        model,
+        work,
+    )
+
+
 def log_bessel_i(order: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``log I_v(x)`` of the modified Bessel function, stable for large orders.
 
@@ -229,16 +274,17 @@ class Posterior:
         """Log-likelihood of wedge ``k``'s data given its facet rows (m, 4) and the ceiling."""
         if not self.use_likelihood:
             return 0.0
-        d = self.data
         if self.likelihood == "gaussian":
+            rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
             return float(
-                _wedge_gaussian(
+                wedge_loglik_compiled(
+                    self.data,
+                    k,
                     rows,
                     rows.shape[0],
-                    *self._geometry(k, ceiling_height_m, ceiling_albedo),
-                    d.y[k],
-                    d.inv_var[k],
-                    d.gain,
+                    ceiling_height_m,
+                    ceiling_albedo,
+                    self.prior.orientation_max_rad,
                     self._phys,
                     self._model,
                     self._work,
