@@ -24,3 +24,32 @@ def time_to_range_m(time_s):
 def range_to_time_s(range_m):
     """One-way range from the edge base (m) to round-trip time of flight (s): t = 2 r / c."""
     return 2.0 * range_m / SPEED_OF_LIGHT_M_PER_S
+
+
+#: erti's frame in words, written into every result and mesh file.
+FRAME_DESCRIPTION = (
+    "origin at the edge base; occluding wall along +x at y=0; hidden scene y>0; z up; "
+    "metres, radians"
+)
+
+# --- plausibility bounds on measurements (docs/limits.md) -------------------------------
+#: Histogram bin widths accepted (s): 0.1 ps to 10 ns. TCSPC electronics bin at 1-100 ps;
+#: a bin of 10 ns is already 1.5 m of range, coarser than any room's detail.
+MIN_BIN_WIDTH_S = 1e-13
+MAX_BIN_WIDTH_S = 1e-8
+
+#: Histogram windows (num_bins x bin_width) a 2020-style .mat file may declare (s): from
+#: 1 ns (15 cm of range) to 10 us (1.5 km). Used to tell spots from bins.
+MIN_WINDOW_S = 1e-9
+MAX_WINDOW_S = 1e-5
+
+#: Largest total photon count of a measurement: 2**53, below which every sum of counts
+#: (rebinning, differencing, totals) is exact in float64 and cannot overflow int64.
+MAX_TOTAL_COUNTS = 2**53
+
+#: Smallest angular span (rad) of the spot arc: 5 deg. Narrower arcs make wedges so
+#: thin that their differences hold no signal; the 2020 arc spans 171 deg.
+MIN_SPOT_SPAN_RAD = math.radians(5.0)
+
+#: Largest dwell time per spot accepted (s): 10^7 s, about four months.
+MAX_DWELL_S = 1e7

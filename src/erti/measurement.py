@@ -11,7 +11,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from erti.constants import DEFAULT_SPOT_SPAN_RAD, SPEED_OF_LIGHT_M_PER_S
+from erti.constants import (
+    DEFAULT_SPOT_SPAN_RAD,
+    MAX_BIN_WIDTH_S,
+    MAX_DWELL_S,
+    MAX_TOTAL_COUNTS,
+    MAX_WINDOW_S,
+    MIN_BIN_WIDTH_S,
+    SPEED_OF_LIGHT_M_PER_S,
+)
 from erti.errors import ErtiError
 from erti.scene import Scene
 
@@ -43,7 +51,7 @@ class Provenance:
 def default_spot_angles_rad(num_spots: int, span_rad: float = DEFAULT_SPOT_SPAN_RAD) -> np.ndarray:
     """Spot polar angles for files that do not store them.
 
-    The 2020 convention (erti-model.md, "Frame and wedges"): the ``L = num_spots - 1``
+    The 2020 convention (docs/data-format.md, "Spot angles"): the ``L = num_spots - 1``
     wedges lie evenly from azimuth pi down to ``pi - span_rad``, so spot ``k`` sits at
     floor polar angle ``phi_k = -k * span_rad / L``.
 
@@ -106,6 +114,8 @@ class Measurement:
     def __post_init__(self) -> None:
         src = self.provenance.source
         counts = np.asarray(self.counts)
+        if counts.dtype.kind not in "biuf":
+            raise ErtiError(f"{src}: counts must be numeric, got dtype {counts.dtype}")
         if counts.ndim != 2:
             raise ErtiError(f"{src}: counts must be 2-D (spots, bins), got shape {counts.shape}")
         if counts.shape[0] < 2:
@@ -117,10 +127,20 @@ class Measurement:
                 raise ErtiError(f"{src}: counts contain NaN or infinite values")
             if np.any(counts != np.round(counts)):
                 raise ErtiError(f"{src}: counts must be whole numbers of photons")
-        elif counts.dtype.kind not in "iub":
+        elif counts.dtype.kind == "b":
+            raise ErtiError(
+                f"{src}: counts must be photon counts, got a logical (true/false) array"
+            )
+        elif counts.dtype.kind not in "iu":
             raise ErtiError(f"{src}: counts must be numeric, got dtype {counts.dtype}")
         if np.any(counts < 0):
             raise ErtiError(f"{src}: counts must be non-negative")
+        total = float(np.sum(counts, dtype=np.float64))
+        if total > MAX_TOTAL_COUNTS:
+            raise ErtiError(
+                f"{src}: the counts add up to {total:.4g} photons, more than 2**53 "
+                "(sums of them would overflow or lose precision); not photon counts"
+            )
         counts = counts.astype(np.int64)
         counts.setflags(write=False)
         object.__setattr__(self, "counts", counts)
@@ -128,15 +148,30 @@ class Measurement:
         bw = float(self.bin_width_s)
         if not np.isfinite(bw) or bw <= 0:
             raise ErtiError(f"{src}: bin width must be a positive number of seconds, got {bw}")
+        if not MIN_BIN_WIDTH_S <= bw <= MAX_BIN_WIDTH_S:
+            raise ErtiError(
+                f"{src}: bin width {bw:g} s is not a histogram bin (expected "
+                f"{MIN_BIN_WIDTH_S:g} to {MAX_BIN_WIDTH_S:g} s; the 2020 files use 16 ps)"
+            )
+        if counts.shape[1] * bw > MAX_WINDOW_S:
+            raise ErtiError(
+                f"{src}: {counts.shape[1]} bins of {bw:g} s make a window of "
+                f"{counts.shape[1] * bw:g} s, longer than {MAX_WINDOW_S:g} s"
+            )
         object.__setattr__(self, "bin_width_s", bw)
         dwell = float(self.dwell_s)
-        if not np.isfinite(dwell) or dwell <= 0:
-            raise ErtiError(f"{src}: dwell must be a positive number of seconds, got {dwell}")
+        if not np.isfinite(dwell) or dwell <= 0 or dwell > MAX_DWELL_S:
+            raise ErtiError(
+                f"{src}: dwell must be a positive number of seconds up to {MAX_DWELL_S:g}, "
+                f"got {dwell}"
+            )
         object.__setattr__(self, "dwell_s", dwell)
         if self.first_bin_s is not None:
             t0 = float(self.first_bin_s)
-            if not np.isfinite(t0):
-                raise ErtiError(f"{src}: first_bin_s must be finite, got {t0}")
+            if not np.isfinite(t0) or abs(t0) > MAX_WINDOW_S:
+                raise ErtiError(
+                    f"{src}: first_bin_s must be finite and within +-{MAX_WINDOW_S:g} s, got {t0}"
+                )
             object.__setattr__(self, "first_bin_s", t0)
 
         angles = np.asarray(self.spot_angles_rad, dtype=float)
@@ -158,6 +193,13 @@ class Measurement:
             irf = np.asarray(self.irf, dtype=float)
             if irf.ndim != 1 or irf.size % 2 != 1:
                 raise ErtiError(f"{src}: irf must be 1-D with an odd number of samples")
+            longest = max(2 * counts.shape[1] + 1, 1001)
+            if irf.size > longest:
+                raise ErtiError(
+                    f"{src}: irf has {irf.size} samples, more than {longest} (twice the "
+                    f"{counts.shape[1]}-bin window): not an instrument response of this "
+                    "measurement"
+                )
             if not np.all(np.isfinite(irf)) or np.any(irf < 0) or irf.sum() <= 0:
                 raise ErtiError(f"{src}: irf must be finite, non-negative and not all zero")
             # Normalise only if needed, so that validation is idempotent (replace() and

@@ -137,7 +137,7 @@ def test_spot_span_option(data_dir, capsys):
     assert main(["info", str(data_dir / "board_10s.mat"), "--spot-span-rad", "1.5707963"]) == 0
     assert "down to 90.0 deg" in _field(capsys.readouterr().out, "wedges")
     assert main(["info", str(data_dir / "board_10s.mat"), "--spot-span-rad", "5"]) == 2
-    assert "spot span must lie in (0, pi]" in capsys.readouterr().err
+    assert "spot span must lie in [0.0873, pi]" in capsys.readouterr().err
 
 
 def _erti_executable() -> str:

@@ -100,7 +100,7 @@ def test_reference_reconstruction_is_refused(data_dir):
 # --- bad files ------------------------------------------------------------------------
 def _good(**over) -> dict:
     d = {
-        "Y": np.arange(3 * 5, dtype=np.uint16).reshape(3, 5),
+        "Y": np.arange(3 * 80, dtype=np.uint16).reshape(3, 80),
         "binRes": 16e-12,
         "dwellSeconds": 10,
     }
@@ -116,8 +116,8 @@ def _write(tmp_path: Path, d: dict, name: str = "m.mat") -> Path:
 
 def test_small_good_file(tmp_path):
     meas = read_mat(_write(tmp_path, _good()))
-    assert meas.counts.shape == (3, 5)
-    assert meas.counts[2, 4] == 14
+    assert meas.counts.shape == (3, 80)
+    assert meas.counts[2, 4] == 2 * 80 + 4
 
 
 def test_missing_file(tmp_path):
@@ -170,14 +170,14 @@ def test_text_counts(tmp_path):
     ],
 )
 def test_bad_count_values(tmp_path, value, message):
-    y = np.ones((3, 5))
+    y = np.ones((3, 80))
     y[1, 2] = value
     with pytest.raises(ErtiError, match=rf"m\.mat: .*{message}"):
         read_mat(_write(tmp_path, _good(Y=y)))
 
 
 def test_negative_integer_counts(tmp_path):
-    y = np.ones((3, 5), dtype=np.int16)
+    y = np.ones((3, 80), dtype=np.int16)
     y[0, 0] = -1
     with pytest.raises(ErtiError, match=r"m\.mat: counts must be non-negative"):
         read_mat(_write(tmp_path, _good(Y=y)))
@@ -200,7 +200,7 @@ def test_bad_dwell(tmp_path):
 
 
 def test_bad_span(tmp_path):
-    with pytest.raises(ErtiError, match=r"m\.mat: spot span must lie in \(0, pi\]"):
+    with pytest.raises(ErtiError, match=r"m\.mat: spot span must lie in \["):
         read_mat(_write(tmp_path, _good()), spot_span_rad=4.0)
 
 
@@ -208,7 +208,7 @@ def _synthetic(num_spots=4, laser_pos=None) -> dict:
     angles = np.linspace(-0.1, -3.0, num_spots)
     pos = np.stack([np.cos(angles), np.sin(angles), np.zeros(num_spots)], 1) * 0.01
     return {
-        "histData": np.ones((6, num_spots), dtype=np.uint16),
+        "histData": np.ones((80, num_spots), dtype=np.uint16),
         "binRes": 16e-12,
         "params": {
             "laser_pos": pos if laser_pos is None else laser_pos,
@@ -219,7 +219,7 @@ def _synthetic(num_spots=4, laser_pos=None) -> dict:
 
 def test_synthetic_like_small_file(tmp_path):
     meas = read_mat(_write(tmp_path, _synthetic()))
-    assert meas.counts.shape == (4, 6)
+    assert meas.counts.shape == (4, 80)
     np.testing.assert_allclose(meas.spot_angles_rad, np.linspace(-0.1, -3.0, 4))
 
 

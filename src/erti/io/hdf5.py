@@ -29,6 +29,9 @@ import numpy as np
 
 from erti.errors import ErtiError
 from erti.io.atomic import atomic_path
+from erti.io.files import check_input_file
+from erti.io.structured import parse_json
+from erti.limits import check_memory, short_repr
 from erti.measurement import Measurement, Provenance
 from erti.scene import Scene
 
@@ -91,7 +94,7 @@ def write_measurement(meas: Measurement, path: str | os.PathLike) -> None:
     ErtiError
         If the destination cannot be written.
     """
-    from erti import __version__
+    from erti._version import __version__
 
     h5py = _h5py()
     path = Path(path)
@@ -127,56 +130,103 @@ def write_measurement(meas: Measurement, path: str | os.PathLike) -> None:
             raise ErtiError(f"{path}: cannot write HDF5 file: {exc}") from None
 
 
+#: Largest attribute erti reads (elements); provenance notes and the scene JSON are
+#: strings, every other attribute a single number.
+_MAX_ATTR_ELEMENTS = 1
+
+
 def _attr(obj, key: str, path: Path, where: str = ""):
     if key not in obj.attrs:
         raise ErtiError(f"{path}: missing attribute {where}{key!r}")
+    shape = obj.attrs.get_id(key).shape
+    if shape and int(np.prod(shape)) > _MAX_ATTR_ELEMENTS:
+        raise ErtiError(
+            f"{path}: attribute {where}{key!r} must be a single value, got shape {shape}"
+        )
     value = obj.attrs[key]
-    return value.decode() if isinstance(value, bytes) else value
+    return value.decode("utf-8", errors="replace") if isinstance(value, bytes) else value
+
+
+def _str_attr(obj, key: str, path: Path, where: str = "") -> str:
+    value = _attr(obj, key, path, where)
+    if not isinstance(value, str):
+        raise ErtiError(
+            f"{path}: attribute {where}{key!r} must be a string, got {short_repr(value)}"
+        )
+    return value
 
 
 def _float_attr(obj, key: str, path: Path) -> float:
     value = np.asarray(_attr(obj, key, path))
     if value.dtype.kind not in "iuf" or value.size != 1:
-        raise ErtiError(f"{path}: attribute {key!r} must be a number, got {value!r}")
+        raise ErtiError(f"{path}: attribute {key!r} must be a number, got {short_repr(value)}")
     return float(value.reshape(()))
+
+
+def _bool_attr(obj, key: str, path: Path) -> bool:
+    value = _attr(obj, key, path)
+    if not isinstance(value, (bool, np.bool_)):
+        raise ErtiError(
+            f"{path}: attribute {key!r} must be a boolean (true/false), got {short_repr(value)}"
+        )
+    return bool(value)
+
+
+def _check_links(group, path: Path, where: str = "") -> None:
+    """Refuse links out of the file (external links) and soft links (possible cycles)."""
+    h5py = _h5py()
+    for name in group:
+        link = group.get(name, getlink=True)
+        if isinstance(link, h5py.ExternalLink):
+            raise ErtiError(
+                f"{path}: {where}{name} is a link to another file ({link.filename}); "
+                "erti reads only what is in the file"
+            )
+        if isinstance(link, h5py.SoftLink):
+            raise ErtiError(f"{path}: {where}{name} is a soft link; erti reads only plain datasets")
 
 
 def _dataset(f, key: str, path: Path, ndim: int) -> np.ndarray:
     h5py = _h5py()
     if key not in f or not isinstance(f[key], h5py.Dataset):
         raise ErtiError(f"{path}: missing dataset {key!r}")
-    value = f[key][()]
-    value = np.asarray(value)
-    if value.ndim != ndim or value.dtype.kind not in "iufb":
+    ds = f[key]
+    if ds.is_virtual or ds.external:
+        raise ErtiError(f"{path}: dataset {key!r} keeps its data outside the file; not read")
+    if len(ds.shape) != ndim or ds.dtype.kind not in "iufb":
         raise ErtiError(
             f"{path}: dataset {key!r} must be a {ndim}-D numeric array, "
-            f"got {value.dtype} of shape {value.shape}"
+            f"got {ds.dtype} of shape {ds.shape}"
         )
-    return value
+    # the counts are converted to int64 once read: count those 8 bytes as well
+    nbytes = float(np.prod([float(n) for n in ds.shape])) * (ds.dtype.itemsize + 8)
+    check_memory(
+        nbytes, f"dataset {key!r} ({' x '.join(map(str, ds.shape))} {ds.dtype})", str(path)
+    )
+    return np.asarray(ds[()])
 
 
 def _read_truth(group, path: Path) -> Scene:
-    text = _attr(group, "scene_json", path, "truth/")
-    try:
-        d = json.loads(text)
-    except (TypeError, ValueError) as exc:
-        raise ErtiError(f"{path}: truth/scene_json is not valid JSON: {exc}") from None
+    _check_links(group, path, "truth/")
+    text = _str_attr(group, "scene_json", path, "truth/")
+    d = parse_json(text, f"{path}: truth/scene_json")
     return Scene.from_dict(d, source=f"{path}: truth")
 
 
 def _check_format(f, path: Path) -> None:
     fmt = f.attrs.get("format")
-    fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
-    if fmt != FORMAT_NAME:
+    fmt = fmt.decode("utf-8", errors="replace") if isinstance(fmt, bytes) else fmt
+    if not isinstance(fmt, str) or fmt != FORMAT_NAME:
         raise ErtiError(
-            f"{path}: not an erti measurement file (format attribute {fmt!r}, "
+            f"{path}: not an erti measurement file (format attribute {short_repr(fmt)}, "
             f"expected {FORMAT_NAME!r})"
         )
-    version = f.attrs.get("format_version")
-    try:
-        version = int(np.asarray(version).reshape(()))
-    except (TypeError, ValueError):
-        raise ErtiError(f"{path}: missing or invalid format_version attribute") from None
+    version = np.asarray(f.attrs.get("format_version"))
+    if version.dtype.kind not in "iu" or version.size != 1:
+        raise ErtiError(
+            f"{path}: format_version attribute must be an integer, got {short_repr(version)}"
+        )
+    version = int(version.reshape(()))
     if version != FORMAT_VERSION:
         raise ErtiError(
             f"{path}: measurement format version {version} is not supported by this erti "
@@ -205,6 +255,7 @@ def read_hdf5(path: str | os.PathLike) -> Measurement:
     """
     h5py = _h5py()
     path = Path(path)
+    check_input_file(path, "measurement file")
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
@@ -212,11 +263,12 @@ def read_hdf5(path: str | os.PathLike) -> Measurement:
     try:
         with f:
             _check_format(f, path)
+            _check_links(f, path)
             counts = _dataset(f, "counts", path, 2)
             angles = _dataset(f, "spot_angles_rad", path, 1)
             bin_width_s = _float_attr(f, "bin_width_s", path)
             dwell_s = _float_attr(f, "dwell_s", path)
-            first_known = bool(_attr(f, "first_bin_known", path))
+            first_known = _bool_attr(f, "first_bin_known", path)
             first_bin_s = _float_attr(f, "first_bin_s", path) if first_known else None
             irf = _dataset(f, "irf", path, 1) if "irf" in f else None
             truth = _read_truth(f["truth"], path) if "truth" in f else None
@@ -225,12 +277,14 @@ def read_hdf5(path: str | os.PathLike) -> Measurement:
             prov = f["provenance"]
             provenance = Provenance(
                 **{
-                    k: str(_attr(prov, k, path, "provenance/"))
+                    k: _str_attr(prov, k, path, "provenance/")
                     for k in ("source", "format", "reader_version", "notes")
                 }
             )
     except ErtiError:
         raise
+    except MemoryError:
+        raise ErtiError(f"{path}: out of memory while reading the HDF5 file") from None
     except Exception as exc:  # h5py raises OSError/KeyError/... on damaged files
         detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ErtiError(

@@ -1,6 +1,6 @@
 """Reader for the 2020 ERTI ``.mat`` files (Rapp et al., Nat. Commun. 11, 5929, 2020).
 
-Two families of MATLAB v5 files (see ``/work/shared/data/erti2020/README.md``):
+Two families of MATLAB v5 files (described in ``docs/data-format.md``):
 
 * **Experimental** (``<scene>_<dwell>s.mat``): ``Y`` (spots x bins, uint16) or, in the
   ``mannequins_*`` files, ``histData`` (bins x spots); ``binRes`` (s); ``dwellSeconds``
@@ -49,9 +49,17 @@ from pathlib import Path
 
 import numpy as np
 
-from erti.constants import DEFAULT_SPOT_SPAN_RAD
+from erti.constants import (
+    DEFAULT_SPOT_SPAN_RAD,
+    MAX_BIN_WIDTH_S,
+    MAX_WINDOW_S,
+    MIN_BIN_WIDTH_S,
+    MIN_SPOT_SPAN_RAD,
+    MIN_WINDOW_S,
+)
 from erti.errors import ErtiError
 from erti.irf import fwhm_from_sigma, gaussian_irf
+from erti.limits import check_memory
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 
 __all__ = ["read_mat"]
@@ -64,23 +72,62 @@ PULSE_WIDTH_PER_SIGMA = 5.0
 SYNTHETIC_DWELL_S = 1.0
 
 
+#: Variables erti reads; everything else in a file is ignored (never loaded).
+_VARIABLES = ("Y", "histData", "binRes", "dwellSeconds", "params", "point_cloud")
+
+#: Bytes per element of each MATLAB class, as ``scipy.io.whosmat`` names them.
+_CLASS_BYTES = {
+    "double": 8, "single": 4, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
+    "int32": 4, "uint32": 4, "int64": 8, "uint64": 8, "logical": 1, "char": 2,
+}  # fmt: skip
+
+
+def _read_error(path: Path, exc: BaseException) -> ErtiError:
+    detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+    return ErtiError(f"{path}: cannot read MATLAB file (truncated or corrupt?): {detail}")
+
+
 def _load(path: Path) -> dict:
+    """The variables erti needs, after checking their declared sizes against the budget.
+
+    ``scipy.io.whosmat`` reads only the variables' headers (names, shapes, classes), so a
+    small file declaring a huge array is refused before anything is allocated.
+    """
     import scipy.io
 
     try:
-        return scipy.io.loadmat(str(path), squeeze_me=False, struct_as_record=False)
+        declared = scipy.io.whosmat(str(path))
     except Exception as exc:  # scipy raises ValueError, TypeError, OSError, zlib.error, ...
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ErtiError(
-            f"{path}: cannot read MATLAB file (truncated or corrupt?): {detail}"
-        ) from None
+        raise _read_error(path, exc) from None
+    wanted = []
+    total = 0.0
+    for name, shape, cls in declared:
+        if name not in _VARIABLES or name in wanted:
+            continue
+        wanted.append(name)
+        elements = float(np.prod([float(n) for n in shape])) if shape else 1.0
+        # the counts are converted to int64 once read: count those 8 bytes as well
+        nbytes = elements * (_CLASS_BYTES.get(cls, 8) + (8 if name in ("Y", "histData") else 0))
+        check_memory(nbytes, f"variable {name!r} ({' x '.join(map(str, shape))} {cls})", str(path))
+        total += nbytes
+    check_memory(total, f"the variables {', '.join(wanted)}", str(path))
+    if not wanted:
+        return {}
+    try:
+        return scipy.io.loadmat(
+            str(path), squeeze_me=False, struct_as_record=False, variable_names=wanted
+        )
+    except MemoryError:
+        raise ErtiError(f"{path}: out of memory while reading the MATLAB file") from None
+    except Exception as exc:
+        raise _read_error(path, exc) from None
 
 
 def _scalar(d: dict, key: str, path: Path) -> float:
     if key not in d:
         raise ErtiError(f"{path}: missing variable {key!r}")
     value = np.asarray(d[key])
-    if value.dtype.kind not in "iufb" or value.size != 1:
+    if value.dtype.kind not in "iuf" or value.size != 1:
         raise ErtiError(
             f"{path}: variable {key!r} must be a single number, "
             f"got {value.dtype} array of shape {value.shape}"
@@ -94,8 +141,26 @@ def _positive(value: float, key: str, path: Path) -> float:
     return value
 
 
-def _counts(d: dict, path: Path) -> tuple[np.ndarray, str]:
-    """The histograms as (spots, bins) and the variable they came from."""
+def _fits(num_spots: int, num_bins: int, bin_width_s: float) -> bool:
+    """Whether (spots, bins) looks like an ERTI histogram array: bins >> spots, and the
+    window ``bins x bin width`` between MIN_WINDOW_S and MAX_WINDOW_S."""
+    return (
+        num_spots >= 2
+        and num_bins >= 4 * num_spots
+        and MIN_WINDOW_S <= num_bins * bin_width_s <= MAX_WINDOW_S
+    )
+
+
+def _counts(d: dict, bin_width_s: float, path: Path) -> tuple[np.ndarray, str]:
+    """The histograms as (spots, bins) and a note on where they came from.
+
+    ``Y`` is stored spots x bins and ``histData`` bins x spots; which axis is which is
+    decided by the file's own evidence (an ERTI histogram has many more bins than spots,
+    and its window, bins x ``binRes``, is 1 ns to 10 us): an array stored the other way
+    round is transposed (and said so in the notes), one that fits neither way is refused.
+    """
+    if "Y" in d and "histData" in d:
+        raise ErtiError(f"{path}: holds both 'Y' and 'histData'; which are the counts is ambiguous")
     if "Y" in d:
         key, transpose = "Y", False
     elif "histData" in d:
@@ -103,13 +168,35 @@ def _counts(d: dict, path: Path) -> tuple[np.ndarray, str]:
     else:
         raise ErtiError(f"{path}: missing variable 'Y' or 'histData' (the photon counts)")
     value = np.asarray(d[key])
-    if value.ndim != 2 or value.dtype.kind not in "iufb":
-        layout = "bins x spots" if transpose else "spots x bins"
+    layout = "bins x spots" if transpose else "spots x bins"
+    if value.dtype.kind == "b":
+        raise ErtiError(
+            f"{path}: variable {key!r} is a logical (true/false) array, not photon counts"
+        )
+    if value.ndim != 2 or value.dtype.kind not in "iuf":
         raise ErtiError(
             f"{path}: variable {key!r} must be a 2-D numeric array ({layout}), "
             f"got {value.dtype} array of shape {value.shape}"
         )
-    return (value.T if transpose else value), key
+    declared = value.T if transpose else value
+    if _fits(*declared.shape, bin_width_s):
+        return declared, f"counts from {key!r}" + (
+            " (bins x spots, transposed)" if transpose else ""
+        )
+    if _fits(*declared.T.shape, bin_width_s):
+        spots, bins = declared.T.shape
+        return declared.T, (
+            f"counts from {key!r}, stored the other way round ({bins} bins x {spots} spots "
+            f"instead of {layout}): transposed"
+        )
+    if min(value.shape) < 2:
+        raise ErtiError(f"{path}: need at least 2 spots, got {min(value.shape)}")
+    rows, cols = value.shape
+    raise ErtiError(
+        f"{path}: cannot tell spots from bins in {key!r} ({rows} x {cols}, binRes "
+        f"{bin_width_s:g} s): expected many more bins than spots (>= 4x) and a window "
+        f"of {MIN_WINDOW_S:g} to {MAX_WINDOW_S:g} s"
+    )
 
 
 def _struct_field(struct, name: str, path: Path):
@@ -182,7 +269,7 @@ def read_mat(path: str | os.PathLike, *, spot_span_rad: float | None = None) -> 
         authors' reconstruction result instead of a measurement, missing or wrongly
         shaped variables, invalid counts, fewer than 2 spots, non-positive bin width.
     """
-    from erti import __version__
+    from erti._version import __version__
 
     path = Path(path)
     d = _load(path)
@@ -190,13 +277,14 @@ def read_mat(path: str | os.PathLike, *, spot_span_rad: float | None = None) -> 
         raise ErtiError(
             f"{path}: this is an erti2020 reconstruction result (point_cloud), not a measurement"
         )
-    counts, counts_key = _counts(d, path)
-    if counts.shape[0] < 2:
-        raise ErtiError(f"{path}: need at least 2 spots, got {counts.shape[0]}")
     bin_width_s = _positive(_scalar(d, "binRes", path), "binRes (bin width)", path)
-    notes: list[str] = [
-        f"counts from {counts_key!r}" + (" (transposed)" if counts_key == "histData" else "")
-    ]
+    if not MIN_BIN_WIDTH_S <= bin_width_s <= MAX_BIN_WIDTH_S:
+        raise ErtiError(
+            f"{path}: binRes {bin_width_s:g} s is not a histogram bin width (expected "
+            f"{MIN_BIN_WIDTH_S:g} to {MAX_BIN_WIDTH_S:g} s; the 2020 files use 16 ps)"
+        )
+    counts, counts_note = _counts(d, bin_width_s, path)
+    notes: list[str] = [counts_note]
     irf = None
 
     if "params" in d:  # synthetic: spot positions stored, no dwell
@@ -222,6 +310,11 @@ def read_mat(path: str | os.PathLike, *, spot_span_rad: float | None = None) -> 
     else:  # experimental
         dwell_s = _positive(_scalar(d, "dwellSeconds", path), "dwellSeconds (dwell)", path)
         span = DEFAULT_SPOT_SPAN_RAD if spot_span_rad is None else float(spot_span_rad)
+        if not MIN_SPOT_SPAN_RAD <= span <= math.pi:
+            raise ErtiError(
+                f"{path}: spot span must lie in [{MIN_SPOT_SPAN_RAD:.4f}, pi] rad "
+                f"(5 to 180 deg), got {span:g}"
+            )
         try:
             angles = default_spot_angles_rad(counts.shape[0], span)
         except ErtiError as exc:
@@ -229,7 +322,7 @@ def read_mat(path: str | os.PathLike, *, spot_span_rad: float | None = None) -> 
         source = "default" if spot_span_rad is None else "given"
         notes.append(
             f"spot angles not stored: evenly spaced over a {source} span of "
-            f"{math.degrees(span):.2f} deg (erti-model.md, Frame and wedges)"
+            f"{math.degrees(span):.2f} deg (docs/data-format.md, Spot angles)"
         )
         notes.append(
             "time origin: bin 0 starts at the return from the edge base "

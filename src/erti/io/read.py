@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 from erti.errors import ErtiError
+from erti.io.files import check_input_file
 from erti.measurement import Measurement
 
 __all__ = ["detect_format", "read_measurement"]
@@ -26,14 +27,11 @@ def detect_format(path: str | os.PathLike) -> str:
     Raises
     ------
     ErtiError
-        If the file is missing, a directory, unreadable, a MATLAB v7.3 file, or neither
-        format.
+        If the file is missing, a directory or anything but a regular file (a FIFO
+        would block), unreadable, a MATLAB v7.3 file, or neither format.
     """
     path = Path(path)
-    if path.is_dir():
-        raise ErtiError(f"{path}: is a directory, not a measurement file")
-    if not path.exists():
-        raise ErtiError(f"{path}: no such file")
+    check_input_file(path, "measurement file")
     try:
         with open(path, "rb") as fh:
             head = fh.read(128)
