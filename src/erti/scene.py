@@ -13,14 +13,28 @@ from dataclasses import dataclass
 from typing import Any
 
 from erti.errors import ErtiError
+from erti.limits import short_repr
 
-__all__ = ["Ceiling", "Cylinder", "Scene", "Wall"]
+__all__ = ["MAX_ALBEDO", "MAX_ELEMENTS", "MAX_EXTENT_M", "Ceiling", "Cylinder", "Scene", "Wall"]
+
+#: Largest coordinate, length or height (m) of a scene: a hidden room seen through a
+#: 50 ns window lies within 7.5 m; 100 m leaves room for any simulation.
+MAX_EXTENT_M = 100.0
+
+#: Largest albedo of a scene element (albedos are relative; real surfaces are <= 1).
+MAX_ALBEDO = 100.0
+
+#: Most walls or cylinders a scene may hold.
+MAX_ELEMENTS = 10_000
 
 
 def _number(value: Any, key: str, source: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ErtiError(f"{source}: {key} must be a number, got {value!r}")
-    value = float(value)
+        raise ErtiError(f"{source}: {key} must be a number, got {short_repr(value)}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ErtiError(f"{source}: {key} must be a finite number, got a huge integer") from None
     if not math.isfinite(value):
         raise ErtiError(f"{source}: {key} must be finite, got {value!r}")
     return value
@@ -28,16 +42,38 @@ def _number(value: Any, key: str, source: str) -> float:
 
 def _point(value: Any, key: str, source: str) -> tuple[float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ErtiError(f"{source}: {key} must be a pair [x, y] in metres, got {value!r}")
+        raise ErtiError(f"{source}: {key} must be a pair [x, y] in metres, got {short_repr(value)}")
     return (_number(value[0], f"{key}[0]", source), _number(value[1], f"{key}[1]", source))
+
+
+def _list(value: Any, key: str, source: str) -> list:
+    if value is None:
+        return []
+    if not isinstance(value, (list, tuple)):
+        raise ErtiError(f"{source}: {key} must be a list, got {short_repr(value)}")
+    if len(value) > MAX_ELEMENTS:
+        raise ErtiError(f"{source}: {key} holds {len(value)} items, more than {MAX_ELEMENTS}")
+    return list(value)
+
+
+def _check_bounds(key: str, source: str, **values: float) -> None:
+    for name, value in values.items():
+        limit = MAX_ALBEDO if name == "albedo" else MAX_EXTENT_M
+        unit = "" if name == "albedo" else " m"
+        if abs(value) > limit:
+            raise ErtiError(
+                f"{source}: {key}.{name} = {value:g} is beyond the largest accepted {limit:g}{unit}"
+            )
 
 
 def _check_keys(d: Any, allowed: set[str], required: set[str], key: str, source: str) -> None:
     if not isinstance(d, dict):
         raise ErtiError(f"{source}: {key} must be a mapping, got {type(d).__name__}")
-    unknown = sorted(set(d) - allowed)
+    unknown = sorted(str(k) for k in set(d) - allowed)
     if unknown:
-        raise ErtiError(f"{source}: unknown key {key}.{unknown[0]} (allowed: {sorted(allowed)})")
+        raise ErtiError(
+            f"{source}: unknown key {key}.{unknown[0][:40]} (allowed: {sorted(allowed)})"
+        )
     missing = sorted(required - set(d))
     if missing:
         raise ErtiError(f"{source}: missing key {key}.{missing[0]}")
@@ -73,6 +109,10 @@ class Wall:
             raise ErtiError(f"{source}: {key}.height_m must be > 0, got {self.height_m}")
         if not self.albedo >= 0:
             raise ErtiError(f"{source}: {key}.albedo must be >= 0, got {self.albedo}")
+        _check_bounds(
+            key, source, x0=self.p0[0], y0=self.p0[1], x1=self.p1[0], y1=self.p1[1],
+            height_m=self.height_m, albedo=self.albedo,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -102,6 +142,10 @@ class Cylinder:
             raise ErtiError(f"{source}: {key}.height_m must be > 0, got {self.height_m}")
         if not self.albedo >= 0:
             raise ErtiError(f"{source}: {key}.albedo must be >= 0, got {self.albedo}")
+        _check_bounds(
+            key, source, x=self.center[0], y=self.center[1], radius_m=self.radius_m,
+            height_m=self.height_m, albedo=self.albedo,
+        )  # fmt: skip
         if self.center[1] - self.radius_m <= 0:
             raise ErtiError(
                 f"{source}: {key}: cylinder reaches y <= 0 (center y {self.center[1]}, "
@@ -130,6 +174,7 @@ class Ceiling:
             raise ErtiError(f"{source}: {key}.height_m must be > 0, got {self.height_m}")
         if not self.albedo >= 0:
             raise ErtiError(f"{source}: {key}.albedo must be >= 0, got {self.albedo}")
+        _check_bounds(key, source, height_m=self.height_m, albedo=self.albedo)
 
 
 @dataclass(frozen=True)
@@ -202,7 +247,7 @@ class Scene:
         """
         _check_keys(d, {"name", "walls", "cylinders", "ceiling"}, set(), "scene", source)
         walls = []
-        for i, w in enumerate(d.get("walls") or []):
+        for i, w in enumerate(_list(d.get("walls"), "walls", source)):
             key = f"walls[{i}]"
             _check_keys(
                 w, {"p0", "p1", "height_m", "albedo"}, {"p0", "p1", "height_m"}, key, source
@@ -216,7 +261,7 @@ class Scene:
                 )
             )
         cylinders = []
-        for i, c in enumerate(d.get("cylinders") or []):
+        for i, c in enumerate(_list(d.get("cylinders"), "cylinders", source)):
             key = f"cylinders[{i}]"
             _check_keys(
                 c,

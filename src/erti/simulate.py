@@ -26,15 +26,22 @@ from typing import Any
 
 import numpy as np
 
-from erti import __version__
+from erti._version import __version__
 from erti.constants import (
     DEFAULT_SPOT_SPAN_RAD,
+    MAX_BIN_WIDTH_S,
+    MAX_DWELL_S,
+    MAX_TOTAL_COUNTS,
+    MAX_WINDOW_S,
+    MIN_BIN_WIDTH_S,
+    MIN_SPOT_SPAN_RAD,
     NATIVE_BIN_WIDTH_S,
     NATIVE_NUM_BINS,
     SPEED_OF_LIGHT_M_PER_S,
 )
 from erti.errors import ErtiError
 from erti.irf import gaussian_irf
+from erti.limits import check_memory, short_repr
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 from erti.render import DEFAULT_PATCH_SIZE_M, render_spot_histograms
 from erti.scene import Scene
@@ -111,31 +118,49 @@ class Acquisition:
 
         def bad(key: str, what: str) -> ErtiError:
             return ErtiError(
-                f"{source}: acquisition.{key} must be {what}, got {getattr(self, key)!r}"
+                f"{source}: acquisition.{key} must be {what}, got {short_repr(getattr(self, key))}"
             )
 
         def number(key: str) -> float | None:
             v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise bad(key, "a finite number")
-            return float(v)
+            try:
+                v = float(v)
+            except OverflowError:
+                raise bad(key, "a finite number") from None
+            if not math.isfinite(v):
+                raise bad(key, "a finite number")
+            return v
 
         for key, low in (("num_spots", 2), ("num_bins", 1)):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise bad(key, f"an integer >= {low}")
-        if not 0 < number("spot_span_rad") <= math.pi:
-            raise bad("spot_span_rad", "in (0, pi] rad")
+        if not MIN_SPOT_SPAN_RAD <= number("spot_span_rad") <= math.pi:
+            raise bad("spot_span_rad", f"in [{MIN_SPOT_SPAN_RAD:.4f}, pi] rad (5 to 180 deg)")
         for key in ("bin_width_s", "dwell_s"):
             if not number(key) > 0:
                 raise bad(key, "> 0 (seconds)")
-        if self.first_bin_s is not None:
-            number("first_bin_s")
-        if self.irf_fwhm_s is not None and not number("irf_fwhm_s") > 0:
-            raise bad("irf_fwhm_s", "> 0 (seconds) or null")
+        if not MIN_BIN_WIDTH_S <= self.bin_width_s <= MAX_BIN_WIDTH_S:
+            raise bad("bin_width_s", f"in [{MIN_BIN_WIDTH_S:g}, {MAX_BIN_WIDTH_S:g}] s")
+        if not self.dwell_s <= MAX_DWELL_S:
+            raise bad("dwell_s", f"at most {MAX_DWELL_S:g} s")
+        if self.num_bins * self.bin_width_s > MAX_WINDOW_S:
+            raise bad("num_bins", f"such that num_bins x bin_width_s <= {MAX_WINDOW_S:g} s")
+        # counts, the rendered transient, the mean and the Poisson draw: ~6 float64 arrays
+        check_memory(
+            6.0 * 8 * self.num_spots * self.num_bins,
+            f"simulating {self.num_spots} spots x {self.num_bins} bins",
+            source,
+        )
+        if self.first_bin_s is not None and not abs(number("first_bin_s")) <= MAX_WINDOW_S:
+            raise bad("first_bin_s", f"within +-{MAX_WINDOW_S:g} s or null")
+        if self.irf_fwhm_s is not None and not 0 < number("irf_fwhm_s") <= 1e-8:
+            raise bad("irf_fwhm_s", "in (0, 1e-8] seconds or null")
         for key in ("gain", "visible_counts_per_bin_per_s", "background_counts_per_bin_per_s"):
-            if not number(key) >= 0:
-                raise bad(key, ">= 0")
+            if not 0 <= number(key) <= 1e12:
+                raise bad(key, "in [0, 1e12]")
 
     def to_dict(self) -> dict:
         """Plain-data form (the ``acquisition`` mapping of a scene file)."""
@@ -186,22 +211,11 @@ def _parse_scene_dict(d: Any, source: str, default_name: str) -> tuple[Scene, Ac
 
 
 def _parse_text(text: str, source: str, suffix: str) -> Any:
-    if suffix == ".json":
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ErtiError(
-                f"{source}: malformed JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
-            ) from None
-    import yaml
+    from erti.io.structured import parse_json, parse_yaml
 
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ErtiError(f"{source}: malformed YAML: {problem}{where}") from None
+    if suffix == ".json":
+        return parse_json(text, source)
+    return parse_yaml(text, source)
 
 
 def load_scene_file(path: str | Path) -> tuple[Scene, Acquisition]:
@@ -232,13 +246,12 @@ def load_scene_file(path: str | Path) -> tuple[Scene, Acquisition]:
     ErtiError
         Missing or malformed file, unknown keys, impossible values (naming the key).
     """
+    from erti.io.files import read_text
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ErtiError(f"{path}: no such scene file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ErtiError(f"{path}: cannot read scene file: {exc}") from None
+    if not path.exists() and not path.is_symlink():
+        raise ErtiError(f"{path}: no such scene file")
+    text = read_text(path, "scene file")
     data = _parse_text(text, str(path), path.suffix.lower())
     return _parse_scene_dict(data, str(path), path.stem)
 
@@ -270,8 +283,8 @@ def load_scene(name_or_path: str | Path) -> tuple[Scene, Acquisition]:
         If it is neither an existing file nor a built-in name.
     """
     path = Path(name_or_path)
-    if path.is_file():
-        return load_scene_file(path)
+    if path.exists():
+        return load_scene_file(path)  # refuses a directory or a FIFO with one line
     files = _builtin_files()
     name = str(name_or_path)
     if name in files:
@@ -316,6 +329,43 @@ def resolve_first_bin_s(scene: Scene, acquisition: Acquisition) -> float:
     return math.floor((near_s - 0.1 * window_s) / acquisition.bin_width_s) * acquisition.bin_width_s
 
 
+#: Most surface patches a simulation may render (about 3 minutes on one core; the
+#: built-in staircase needs about 1.2 million).
+MAX_RENDER_PATCHES = 50_000_000
+
+
+def check_simulation_size(
+    scene: Scene, acquisition: Acquisition, patch_size_m: float, source: str = "scene"
+) -> None:
+    """Refuse a simulation whose brute-force rendering would take hours.
+
+    The work is the number of surface patches: wall and cylinder areas, and the ceiling
+    over the window's range (``c / 2`` times the window's end) within the wedges'
+    span, each divided by ``patch_size_m ** 2``.
+
+    Raises
+    ------
+    ErtiError
+        With the estimated number of patches, if above :data:`MAX_RENDER_PATCHES`.
+    """
+    acq = acquisition
+    if not (math.isfinite(patch_size_m) and patch_size_m > 0):
+        raise ErtiError(f"{source}: patch size must be a positive number of metres")
+    area = sum(math.dist(w.p0, w.p1) * w.height_m for w in scene.walls)
+    area += sum(2 * math.pi * c.radius_m * c.height_m for c in scene.cylinders)
+    if scene.ceiling is not None:
+        t_end = (acq.first_bin_s or 0.0) + acq.num_bins * acq.bin_width_s
+        reach = 0.5 * SPEED_OF_LIGHT_M_PER_S * max(0.0, t_end)
+        area += 0.5 * acq.spot_span_rad * reach**2
+    patches = area / patch_size_m**2
+    if patches > MAX_RENDER_PATCHES:
+        raise ErtiError(
+            f"{source}: rendering would take {patches:.3g} surface patches of "
+            f"{patch_size_m * 100:g} cm, more than {MAX_RENDER_PATCHES:.3g} (hours of work); "
+            "use a smaller scene, fewer bins or a larger patch"
+        )
+
+
 def _irf(acquisition: Acquisition) -> np.ndarray | None:
     if acquisition.irf_fwhm_s is None:
         return None
@@ -341,6 +391,8 @@ def expected_counts(
         Expected counts over the dwell time.
     """
     acq = Acquisition() if acquisition is None else acquisition
+    patch = DEFAULT_PATCH_SIZE_M if patch_size_m is None else patch_size_m
+    check_simulation_size(scene, acq, patch, scene.name or "scene")
     angles = default_spot_angles_rad(acq.num_spots, acq.spot_span_rad)
     hidden = render_spot_histograms(
         scene,
@@ -386,6 +438,12 @@ def simulate(
     acq = Acquisition() if acquisition is None else acquisition
     rng = np.random.default_rng(rng)
     mean = expected_counts(scene, acq, patch_size_m=patch_size_m)
+    total = float(mean.sum())
+    if not total <= 0.5 * MAX_TOTAL_COUNTS:
+        raise ErtiError(
+            f"{scene.name or 'scene'}: the simulation expects {total:.3g} photons in all, "
+            "more than a measurement can hold (2**53); lower the albedos, gain or dwell"
+        )
     counts = rng.poisson(mean)  # eq. (S.2)
     notes = "simulated by erti.simulate (brute-force renderer); acquisition: " + json.dumps(
         acq.to_dict(), sort_keys=True

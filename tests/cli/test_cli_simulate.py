@@ -34,7 +34,8 @@ def test_builtin_scene_round_trip(tmp_path, capsys, name):
     assert back.first_bin_s == direct.first_bin_s
     assert back.truth == scene
     assert back.provenance.format == direct.provenance.format == "simulated"
-    assert back.provenance.notes == direct.provenance.notes
+    # the CLI records the noise seed it used
+    assert back.provenance.notes == direct.provenance.notes + "\nnoise seed: 5"
 
 
 def test_scene_file_path(tmp_path, capsys):
