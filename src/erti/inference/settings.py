@@ -10,14 +10,22 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from erti.errors import ErtiError
+from erti.limits import short_repr
 
 __all__ = ["ReconstructionSettings", "load_settings"]
+
+#: Bounds on the sampler's budget and the range grid (docs/limits.md): beyond them a
+#: run would take days or the range grid would not fit in memory.
+MAX_ITERATIONS = 10_000_000
+MAX_CHAINS = 64
+MIN_RANGE_STEP_M = 1e-4
+MAX_RANGE_M = 1000.0
+MAX_WIDTH_FACTOR = 10.0
 
 
 @dataclass(frozen=True)
@@ -184,25 +192,70 @@ class ReconstructionSettings:
 
         def need(ok: bool, key: str, what: str) -> None:
             if not ok:
-                raise ErtiError(f"{source}: {key} must be {what}, got {getattr(self, key)!r}")
+                raise ErtiError(
+                    f"{source}: {key} must be {what}, got {short_repr(getattr(self, key))}"
+                )
 
-        need(
-            isinstance(self.iterations, int) and self.iterations >= 2,
-            "iterations",
-            "an integer >= 2",
-        )
+        def number(key: str, allow_none: bool = False) -> bool:
+            value = getattr(self, key)
+            if value is None and allow_none:
+                return False
+            need(
+                not isinstance(value, bool)
+                and isinstance(value, (int, float))
+                and math.isfinite(value),
+                key,
+                "a finite number" + (" or null" if allow_none else ""),
+            )
+            return True
+
+        def integer(key: str, low: int, high: int) -> None:
+            value = getattr(self, key)
+            need(
+                isinstance(value, int) and not isinstance(value, bool) and low <= value <= high,
+                key,
+                f"an integer in [{low}, {high}]",
+            )
+
+        integer("iterations", 2, MAX_ITERATIONS)
+        number("burn_in_fraction")
         need(0 <= self.burn_in_fraction < 1, "burn_in_fraction", "in [0, 1)")
-        need(isinstance(self.chains, int) and self.chains >= 1, "chains", "an integer >= 1")
-        need(self.levels in (1, 2), "levels", "1 or 2")
-        need(isinstance(self.thin, int) and self.thin >= 1, "thin", "an integer >= 1")
+        integer("chains", 1, MAX_CHAINS)
+        need(self.levels in (1, 2) and not isinstance(self.levels, bool), "levels", "1 or 2")
+        integer("thin", 1, max(1, self.iterations))
+        integer("time_rebin", 1, 1024)
+        if number("range_step_m", allow_none=True):
+            need(
+                MIN_RANGE_STEP_M <= self.range_step_m <= 1.0,
+                "range_step_m",
+                f"in [{MIN_RANGE_STEP_M:g}, 1] m or null",
+            )
+        if number("min_range_m", allow_none=True):
+            need(
+                0 <= self.min_range_m < MAX_RANGE_M,
+                "min_range_m",
+                f"in [0, {MAX_RANGE_M:g}) m or null",
+            )
+        if number("max_range_m", allow_none=True):
+            need(
+                0 < self.max_range_m <= MAX_RANGE_M,
+                "max_range_m",
+                f"in (0, {MAX_RANGE_M:g}] m or null",
+            )
+            if self.min_range_m is not None:
+                need(
+                    self.max_range_m > self.min_range_m,
+                    "max_range_m",
+                    f"greater than min_range_m ({self.min_range_m})",
+                )
+        number("width_factor")
         need(
-            isinstance(self.time_rebin, int) and self.time_rebin >= 1,
-            "time_rebin",
-            "an integer >= 1",
+            0 < self.width_factor <= MAX_WIDTH_FACTOR,
+            "width_factor",
+            f"in (0, {MAX_WIDTH_FACTOR:g}]",
         )
-        need(self.range_step_m is None or self.range_step_m > 0, "range_step_m", "> 0 or null")
-        need(self.width_factor > 0, "width_factor", "> 0")
-        need(self.irf_fwhm_s is None or self.irf_fwhm_s >= 0, "irf_fwhm_s", ">= 0 or null")
+        if number("irf_fwhm_s", allow_none=True):
+            need(0 <= self.irf_fwhm_s <= 1e-8, "irf_fwhm_s", "in [0, 1e-8] s or null")
         need(self.likelihood in ("gaussian", "skellam"), "likelihood", "'gaussian' or 'skellam'")
         for key in (
             "facets_per_wedge",
@@ -232,10 +285,21 @@ class ReconstructionSettings:
                 key,
                 "a positive number",
             )
+        for key in (
+            "area_interaction",
+            "orientation_max_rad",
+            "candidate_floor",
+            "min_height_m",
+            "min_delta_loglik",
+            "log_albedo_mean",
+            "log_height_mean",
+        ):
+            number(key)
         need(self.area_interaction >= 0, "area_interaction", ">= 0")
         need(0 < self.orientation_max_rad < math.pi / 2, "orientation_max_rad", "in (0, pi/2)")
         need(0 < self.candidate_floor <= 1, "candidate_floor", "in (0, 1]")
         need(self.min_height_m >= 0, "min_height_m", ">= 0")
+        need(self.min_delta_loglik >= 0, "min_delta_loglik", ">= 0")
         if not isinstance(self.move_weights, dict):
             raise ErtiError(f"{source}: move_weights must be a mapping")
         allowed = {"birth_death", "dilate_erode", "shift", "mark", "ceiling"}
@@ -244,8 +308,16 @@ class ReconstructionSettings:
                 raise ErtiError(
                     f"{source}: unknown key move_weights.{key} (allowed: {sorted(allowed)})"
                 )
-            if not isinstance(value, (int, float)) or not value >= 0:
-                raise ErtiError(f"{source}: move_weights.{key} must be >= 0, got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+                or not value >= 0
+            ):
+                raise ErtiError(
+                    f"{source}: move_weights.{key} must be a finite number >= 0, "
+                    f"got {short_repr(value)}"
+                )
         if sum(self.move_weights.values()) <= 0:
             raise ErtiError(f"{source}: move_weights must not all be zero")
 
@@ -265,7 +337,7 @@ class ReconstructionSettings:
         defaults = cls()
         for key, value in d.items():
             if key not in known:
-                raise ErtiError(f"{source}: unknown setting {key!r}")
+                raise ErtiError(f"{source}: unknown setting {short_repr(key)}")
             default = getattr(defaults, key)
             if key == "move_weights":
                 if not isinstance(value, dict):
@@ -275,19 +347,26 @@ class ReconstructionSettings:
                 value = merged
             elif isinstance(default, bool):
                 if not isinstance(value, bool):
-                    raise ErtiError(f"{source}: {key} must be true or false, got {value!r}")
+                    raise ErtiError(
+                        f"{source}: {key} must be true or false, got {short_repr(value)}"
+                    )
             elif isinstance(default, int) and not isinstance(default, bool):
                 if isinstance(value, bool) or not isinstance(value, int):
-                    raise ErtiError(f"{source}: {key} must be an integer, got {value!r}")
+                    raise ErtiError(f"{source}: {key} must be an integer, got {short_repr(value)}")
             elif isinstance(default, float) or (default is None and key != "likelihood"):
                 if value is not None and (
                     isinstance(value, bool) or not isinstance(value, (int, float))
                 ):
-                    raise ErtiError(f"{source}: {key} must be a number, got {value!r}")
+                    raise ErtiError(f"{source}: {key} must be a number, got {short_repr(value)}")
                 if value is not None:
-                    value = float(value)
+                    try:
+                        value = float(value)
+                    except OverflowError:
+                        raise ErtiError(
+                            f"{source}: {key} must be a finite number, got {short_repr(value)}"
+                        ) from None
             elif isinstance(default, str) and not isinstance(value, str):
-                raise ErtiError(f"{source}: {key} must be a string, got {value!r}")
+                raise ErtiError(f"{source}: {key} must be a string, got {short_repr(value)}")
             kwargs[key] = value
         try:
             settings = dataclasses.replace(defaults, **kwargs) if kwargs else defaults
@@ -312,23 +391,18 @@ def load_settings(path: str | os.PathLike) -> ReconstructionSettings:
     ErtiError
         Missing file, malformed file, unknown key or impossible value.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ErtiError(f"{path}: no such config file")
-    text = path.read_text(encoding="utf-8", errors="replace")
-    if path.suffix.lower() == ".toml":
-        try:
-            d = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ErtiError(f"{path}: malformed TOML ({exc})") from None
-    elif path.suffix.lower() in (".yaml", ".yml", ".json"):
-        import yaml
+    from erti.io.files import read_text
+    from erti.io.structured import parse_json, parse_toml, parse_yaml
 
-        try:
-            d = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            first = str(exc).splitlines()[0] if str(exc) else "parse error"
-            raise ErtiError(f"{path}: malformed YAML ({first})") from None
-    else:
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".yaml", ".yml", ".json", ".toml"):
         raise ErtiError(f"{path}: config must be .yaml, .yml, .json or .toml")
+    text = read_text(path, "config file")
+    if suffix == ".toml":
+        d = parse_toml(text, str(path))
+    elif suffix == ".json":
+        d = parse_json(text, str(path))
+    else:
+        d = parse_yaml(text, str(path))
     return ReconstructionSettings.from_mapping(d, source=str(path))
