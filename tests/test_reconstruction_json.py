@@ -41,6 +41,7 @@ def test_documented_keys():
         "format",
         "version",
         "input",
+        "input_sha256",
         "frame",
         "wedges",
         "ceiling",
@@ -133,5 +134,5 @@ def test_bad_files(tmp_path):
         load_reconstruction(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    with pytest.raises(ErtiError, match="not valid JSON"):
+    with pytest.raises(ErtiError, match="malformed JSON"):
         load_reconstruction(bad)

@@ -6,7 +6,8 @@ report and the exporters consume. Its JSON form (``format = "erti-reconstruction
 
     {
       "format": "erti-reconstruction", "version": 1,
-      "input": "staircase_30s.mat",
+      "input": "/data/erti2020/staircase_30s.mat",
+      "input_sha256": "9f2c...",  # SHA-256 of the input file ("" if unknown)
       "frame": "origin at the edge base; occluding wall along +x at y=0; ...",
       "wedges": [{"index": 0, "theta_min_rad": 3.074, "theta_max_rad": 3.142}, ...],
       "ceiling": {"height_m": 3.8, "albedo": 1.2, "height_std_m": 0.03, "albedo_std": 0.1},
@@ -27,15 +28,14 @@ wedge's bounding rays at ``theta_min_rad`` and ``theta_max_rad``.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
+from erti.constants import FRAME_DESCRIPTION
 from erti.errors import ErtiError
-from erti.io.atomic import atomic_path
+from erti.limits import short_repr
 
 __all__ = [
     "FRAME_DESCRIPTION",
@@ -48,10 +48,6 @@ __all__ = [
 
 FORMAT = "erti-reconstruction"
 FORMAT_VERSION = 1
-FRAME_DESCRIPTION = (
-    "origin at the edge base; occluding wall along +x at y=0; hidden scene y>0; z up; "
-    "metres, radians"
-)
 _STD_KEYS = ("distance_m", "height_m", "albedo", "orientation_rad")
 
 
@@ -130,6 +126,9 @@ class Reconstruction:
     settings: dict[str, Any] = field(default_factory=dict)
     model: dict[str, Any] = field(default_factory=dict)
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    #: SHA-256 (hex) of the input file's bytes, "" if unknown; ``input`` is then its
+    #: absolute path when written by ``erti reconstruct``.
+    input_sha256: str = ""
 
     # --- JSON ---------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -138,6 +137,7 @@ class Reconstruction:
             "format": FORMAT,
             "version": FORMAT_VERSION,
             "input": self.input,
+            "input_sha256": self.input_sha256,
             "frame": FRAME_DESCRIPTION,
             "wedges": [
                 {
@@ -178,76 +178,22 @@ class Reconstruction:
 
     @classmethod
     def from_dict(cls, d: Any, source: str = "result") -> Reconstruction:
-        """Parse and validate the plain-data form; errors name ``source`` and the key."""
-        if not isinstance(d, dict):
-            raise ErtiError(f"{source}: not an erti reconstruction (top level is not an object)")
-        if d.get("format") != FORMAT:
-            raise ErtiError(f"{source}: not an erti reconstruction (format {d.get('format')!r})")
-        if d.get("version") != FORMAT_VERSION:
-            raise ErtiError(
-                f"{source}: unsupported reconstruction version {d.get('version')!r} "
-                f"(this erti reads version {FORMAT_VERSION})"
-            )
-        try:
-            wedges = tuple(
-                WedgeInfo(int(w["index"]), _finite(w["theta_min_rad"]), _finite(w["theta_max_rad"]))
-                for w in d["wedges"]
-            )
-            c = d.get("ceiling")
-            ceiling = (
-                None
-                if c is None
-                else CeilingEstimate(
-                    _finite(c["height_m"]),
-                    _finite(c["albedo"]),
-                    _finite(c.get("height_std_m", 0.0)),
-                    _finite(c.get("albedo_std", 0.0)),
-                )
-            )
-            facets = tuple(
-                FacetEstimate(
-                    wedge=int(f["wedge"]),
-                    distance_m=_finite(f["distance_m"]),
-                    height_m=_finite(f["height_m"]),
-                    albedo=_finite(f["albedo"]),
-                    orientation_rad=_finite(f["orientation_rad"]),
-                    p0=(_finite(f["p0"][0]), _finite(f["p0"][1])),
-                    p1=(_finite(f["p1"][0]), _finite(f["p1"][1])),
-                    existence_probability=_finite(f.get("existence_probability", 1.0)),
-                    std={k: _finite(f.get("std", {}).get(k, 0.0)) for k in _STD_KEYS},
-                    map={k: _finite(v) for k, v in (f.get("map") or {}).items() if k in _STD_KEYS},
-                )
-                for f in d["facets"]
-            )
-            runtime = _finite(d.get("runtime_s", 0.0))
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            raise ErtiError(
-                f"{source}: malformed reconstruction ({type(exc).__name__}: {exc})"
-            ) from None
-        num_wedges = len(wedges)
-        indices = {w.index for w in wedges}
-        for f in facets:
-            if f.wedge not in indices:
-                raise ErtiError(
-                    f"{source}: a facet lies in wedge {f.wedge}, which is not among the "
-                    f"{num_wedges} wedges listed"
-                )
-        return cls(
-            input=str(d.get("input", "")),
-            wedges=wedges,
-            ceiling=ceiling,
-            facets=facets,
-            runtime_s=runtime,
-            settings=dict(d.get("settings") or {}),
-            model=dict(d.get("model") or {}),
-            diagnostics=dict(d.get("diagnostics") or {}),
-        )
+        """Parse and validate the plain-data form; errors name ``source`` and the key.
+
+        Every number must be a JSON number (not a string or a boolean), every index an
+        integer; wedges must lie in [0, pi] with ``theta_min_rad < theta_max_rad`` and
+        distinct indices; facets must lie in a listed wedge, at ``y >= 0``, within
+        :data:`MAX_EXTENT_M` of the edge, with non-negative height and albedo, an
+        orientation in [-pi/2, pi/2], an existence probability in [0, 1] and
+        non-negative standard deviations; the ceiling must be above the floor.
+        """
+        return _parse_reconstruction(cls, d, source)
 
     def save_json(self, path: str | os.PathLike) -> None:
         """Write the JSON form atomically (temporary file, then rename)."""
-        text = json.dumps(self.to_dict(), indent=2, allow_nan=False)
-        with atomic_path(path) as tmp:
-            tmp.write_text(text + "\n", encoding="utf-8")
+        from erti.io.result_json import write_result_json
+
+        write_result_json(self.to_dict(), path)
 
 
 def _json_safe(value: Any) -> Any:
@@ -262,11 +208,218 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-def _finite(value: Any) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"non-finite value {value}")
+# --- validation of the plain-data form ------------------------------------------------
+#: Largest distance from the edge (m) a facet, a wedge end point or the ceiling may
+#: have in a result: far beyond any room an ERTI measurement can see (its 50 ns
+#: window reaches 7.5 m).
+MAX_EXTENT_M = 1000.0
+
+#: Largest albedo (relative to the data scale ``model["gain"]``) accepted in a result.
+MAX_ALBEDO = 1e6
+
+#: Deepest nesting of lists/objects accepted under ``settings``/``model``/``diagnostics``.
+MAX_NESTING = 20
+
+
+class _Bad(Exception):
+    """A validation failure at a key path (turned into one ErtiError)."""
+
+
+def _number(value: Any, key: str, low: float = -math.inf, high: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _Bad(f"{key} must be a number, got {short_repr(value)}")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise _Bad(
+            f"{key} must be a finite number, got a {len(str(value))}-digit integer"
+        ) from None
+    if not math.isfinite(x):
+        raise _Bad(f"{key} must be finite, got the non-finite value {x}")
+    if not low <= x <= high:
+        raise _Bad(f"{key} must lie in [{low:g}, {high:g}], got {x:g}")
+    return x
+
+
+def _integer(value: Any, key: str, low: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _Bad(f"{key} must be an integer, got {short_repr(value)}")
+    if value < low or value > 10**9:
+        raise _Bad(f"{key} must be an integer in [{low}, 1e9], got {value}")
     return value
+
+
+def _mapping(value: Any, key: str, required: tuple[str, ...] = ()) -> dict:
+    if not isinstance(value, dict):
+        raise _Bad(f"{key} must be an object, got {type(value).__name__}")
+    for k in required:
+        if k not in value:
+            raise _Bad(f"{key}.{k} is missing")
+    return value
+
+
+def _array(value: Any, key: str) -> list:
+    if not isinstance(value, list):
+        raise _Bad(f"{key} must be a list, got {type(value).__name__}")
+    return value
+
+
+def _point(value: Any, key: str) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise _Bad(f"{key} must be a pair [x, y] of numbers, got {short_repr(value)}")
+    x = _number(value[0], f"{key}[0]", -MAX_EXTENT_M, MAX_EXTENT_M)
+    # end points lie on rays at azimuths in [0, pi]: y >= 0 up to rounding
+    y = _number(value[1], f"{key}[1]", -1e-6, MAX_EXTENT_M)
+    return (x, y)
+
+
+def _depth(value: Any, key: str) -> None:
+    """Refuse nesting deeper than MAX_NESTING (iteratively: no recursion limit)."""
+    stack = [(value, 0)]
+    while stack:
+        v, level = stack.pop()
+        if level > MAX_NESTING:
+            raise _Bad(f"{key} is nested more than {MAX_NESTING} levels deep")
+        if isinstance(v, dict):
+            stack.extend((x, level + 1) for x in v.values())
+        elif isinstance(v, list):
+            stack.extend((x, level + 1) for x in v)
+
+
+#: Types of the ``model`` entries that plotting and the report read.
+_MODEL_NUMBERS = ("gain", "bin_width_s", "first_bin_s", "width_factor", "irf_fwhm_s")
+
+
+def _check_model(model: dict) -> None:
+    for key in _MODEL_NUMBERS:
+        if model.get(key) is not None:
+            _number(model[key], f"model.{key}")
+    if model.get("bin_width_s") is not None and not model["bin_width_s"] > 0:
+        raise _Bad(f"model.bin_width_s must be > 0, got {model['bin_width_s']}")
+    if model.get("width_factor") is not None and not 0 < model["width_factor"] <= 10:
+        raise _Bad(f"model.width_factor must lie in (0, 10], got {model['width_factor']}")
+    if model.get("irf_fwhm_s") is not None and not 0 <= model["irf_fwhm_s"] <= 1e-8:
+        raise _Bad(f"model.irf_fwhm_s must lie in [0, 1e-8] s, got {model['irf_fwhm_s']}")
+    if model.get("time_rebin") is not None:
+        rebin = _integer(model["time_rebin"], "model.time_rebin", 1)
+        if rebin > 1024:
+            raise _Bad(f"model.time_rebin must be at most 1024, got {rebin}")
+    for key in ("spots_left_out", "irf_from_measurement"):
+        if model.get(key) is not None and not isinstance(model[key], (bool, int, list)):
+            raise _Bad(f"model.{key} must be true/false, got {short_repr(model[key])}")
+
+
+def _parse_facet(f: Any, i: int, indices: set[int]) -> FacetEstimate:
+    key = f"facets[{i}]"
+    f = _mapping(
+        f, key, ("wedge", "distance_m", "height_m", "albedo", "orientation_rad", "p0", "p1")
+    )
+    wedge = _integer(f["wedge"], f"{key}.wedge")
+    if wedge not in indices:
+        raise _Bad(f"{key} lies in wedge {wedge}, which is not among the wedges listed")
+    std = _mapping(f.get("std") or {}, f"{key}.std")
+    marks = _mapping(f.get("map") or {}, f"{key}.map")
+    half_pi = 0.5 * math.pi
+    bounds = {
+        "distance_m": (0.0, MAX_EXTENT_M),
+        "height_m": (0.0, MAX_EXTENT_M),
+        "albedo": (0.0, MAX_ALBEDO),
+        "orientation_rad": (-half_pi - 1e-9, half_pi + 1e-9),
+    }
+    return FacetEstimate(
+        wedge=wedge,
+        distance_m=_number(f["distance_m"], f"{key}.distance_m", *bounds["distance_m"]),
+        height_m=_number(f["height_m"], f"{key}.height_m", *bounds["height_m"]),
+        albedo=_number(f["albedo"], f"{key}.albedo", *bounds["albedo"]),
+        orientation_rad=_number(
+            f["orientation_rad"], f"{key}.orientation_rad", *bounds["orientation_rad"]
+        ),
+        p0=_point(f["p0"], f"{key}.p0"),
+        p1=_point(f["p1"], f"{key}.p1"),
+        existence_probability=_number(
+            f.get("existence_probability", 1.0), f"{key}.existence_probability", 0.0, 1.0
+        ),
+        std={k: _number(std.get(k, 0.0), f"{key}.std.{k}", 0.0) for k in _STD_KEYS},
+        map={k: _number(marks[k], f"{key}.map.{k}", *bounds[k]) for k in _STD_KEYS if k in marks},
+    )
+
+
+def _parse_reconstruction(cls, d: Any, source: str) -> Reconstruction:
+    if not isinstance(d, dict):
+        raise ErtiError(f"{source}: not an erti reconstruction (top level is not an object)")
+    if d.get("format") != FORMAT:
+        raise ErtiError(
+            f"{source}: not an erti reconstruction (format {short_repr(d.get('format'))})"
+        )
+    version = d.get("version")
+    if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
+        raise ErtiError(
+            f"{source}: unsupported reconstruction version {short_repr(version)} "
+            f"(this erti reads version {FORMAT_VERSION})"
+        )
+    try:
+        text_input = d.get("input", "")
+        if not isinstance(text_input, str):
+            raise _Bad(f"input must be a string, got {short_repr(text_input)}")
+        sha = d.get("input_sha256", "") or ""
+        if not isinstance(sha, str) or (sha and not _is_sha256(sha)):
+            raise _Bad(f"input_sha256 must be 64 hexadecimal digits, got {short_repr(sha)}")
+        wedges = []
+        for i, w in enumerate(_array(d.get("wedges"), "wedges")):
+            key = f"wedges[{i}]"
+            w = _mapping(w, key, ("index", "theta_min_rad", "theta_max_rad"))
+            lo = _number(w["theta_min_rad"], f"{key}.theta_min_rad", 0.0, math.pi)
+            hi = _number(w["theta_max_rad"], f"{key}.theta_max_rad", 0.0, math.pi)
+            if not lo < hi:
+                raise _Bad(f"{key}: theta_min_rad {lo:g} must be below theta_max_rad {hi:g}")
+            wedges.append(WedgeInfo(_integer(w["index"], f"{key}.index"), lo, hi))
+        indices = {w.index for w in wedges}
+        if len(indices) != len(wedges):
+            raise _Bad("wedges: two wedges share an index")
+        c = d.get("ceiling")
+        ceiling = None
+        if c is not None:
+            c = _mapping(c, "ceiling", ("height_m", "albedo"))
+            height = _number(c["height_m"], "ceiling.height_m", 0.0, MAX_EXTENT_M)
+            if not height > 0:
+                raise _Bad("ceiling.height_m must be > 0 (above the floor), got 0")
+            ceiling = CeilingEstimate(
+                height,
+                _number(c["albedo"], "ceiling.albedo", 0.0, MAX_ALBEDO),
+                _number(c.get("height_std_m", 0.0), "ceiling.height_std_m", 0.0),
+                _number(c.get("albedo_std", 0.0), "ceiling.albedo_std", 0.0),
+            )
+        facets = tuple(
+            _parse_facet(f, i, indices) for i, f in enumerate(_array(d.get("facets"), "facets"))
+        )
+        runtime = _number(d.get("runtime_s", 0.0), "runtime_s", 0.0)
+        extras = {}
+        for key in ("settings", "model", "diagnostics"):
+            value = d.get(key)
+            extras[key] = {} if value is None else dict(_mapping(value, key))
+            _depth(extras[key], key)
+        _check_model(extras["model"])
+        if "rhat" in extras["diagnostics"] and not isinstance(
+            extras["diagnostics"]["rhat"], (dict, type(None))
+        ):
+            raise _Bad("diagnostics.rhat must be an object")
+    except _Bad as exc:
+        raise ErtiError(f"{source}: malformed reconstruction: {exc}") from None
+    return cls(
+        input=text_input,
+        wedges=tuple(wedges),
+        ceiling=ceiling,
+        facets=facets,
+        runtime_s=runtime,
+        settings=extras["settings"],
+        model=extras["model"],
+        diagnostics=extras["diagnostics"],
+        input_sha256=sha,
+    )
+
+
+def _is_sha256(text: str) -> bool:
+    return len(text) == 64 and all(ch in "0123456789abcdef" for ch in text)
 
 
 def load_reconstruction(path: str | os.PathLike) -> Reconstruction:
@@ -275,13 +428,9 @@ def load_reconstruction(path: str | os.PathLike) -> Reconstruction:
     Raises
     ------
     ErtiError
-        Missing file, invalid JSON, or not an erti reconstruction.
+        Missing file (or not a regular file), invalid JSON, or not a valid erti
+        reconstruction (see :meth:`Reconstruction.from_dict`).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ErtiError(f"{path}: no such file")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ErtiError(f"{path}: not valid JSON ({exc})") from None
-    return Reconstruction.from_dict(d, source=str(path))
+    from erti.io.result_json import read_result_json
+
+    return Reconstruction.from_dict(read_result_json(path), source=str(path))
