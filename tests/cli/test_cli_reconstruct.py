@@ -6,6 +6,7 @@ A small simulated room (9 spots, 1100 bins) keeps every run to a second or two.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import json
 import math
@@ -75,7 +76,7 @@ def full_run(box_file, tmp_path_factory):
     return folder, rc, out, err
 
 
-def test_result_json_has_the_documented_keys(full_run):
+def test_result_json_has_the_documented_keys(box_file, full_run):
     folder, rc, _, err = full_run
     assert rc == 0, err
     d = json.loads((folder / "out.json").read_text())
@@ -91,7 +92,9 @@ def test_result_json_has_the_documented_keys(full_run):
         "settings",
     } <= set(d)
     assert d["format"] == "erti-reconstruction" and d["version"] == 1
-    assert d["input"] == "box.h5"
+    # the input is recorded so that it can be found again: absolute path and SHA-256
+    assert d["input"] == str(box_file.resolve())
+    assert d["input_sha256"] == hashlib.sha256(box_file.read_bytes()).hexdigest()
     assert isinstance(d["frame"], str) and d["frame"]
     assert len(d["wedges"]) == 8
     for w in d["wedges"]:

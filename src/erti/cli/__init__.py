@@ -2,16 +2,19 @@
 
 Each subcommand lives in its own module with a ``register(subparsers)`` function that
 adds its parser and sets ``handler``: a function taking the parsed arguments and
-returning an exit status. User errors (:class:`erti.ErtiError`) become one line on
-stderr and exit status 2, never a traceback.
+returning an exit status. User errors (:class:`erti.ErtiError`) and command-line
+mistakes become one line on stderr and exit status 2, never a traceback. A closed
+standard output (``erti info FILE | head -1``) ends the command quietly with status 141,
+like any tool killed by SIGPIPE.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-from erti import __version__
+from erti._version import __version__
 from erti.errors import ErtiError
 
 from . import demo, export, info, plot, reconstruct, report, simulate
@@ -19,11 +22,21 @@ from . import demo, export, info, plot, reconstruct, report, simulate
 _COMMANDS = (info, simulate, reconstruct, plot, report, export, demo)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (``erti: error: ...``)."""
+
+    def error(self, message: str):
+        print(f"erti: error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        self.exit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="erti",
         description="Edge-resolved transient imaging: see the hidden room around a corner.",
+        epilog="Every command keeps within a memory budget of 4 GiB "
+        "(ERTI_MEMORY_BUDGET_GIB=N changes it) and refuses larger inputs up front.",
     )
     parser.add_argument("--version", action="version", version=f"erti {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -41,13 +54,28 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return int(handler(args) or 0)
+        status = int(handler(args) or 0)
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        _silence_stdout()
+        return 141
     except ErtiError as exc:
         print(f"erti: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("erti: interrupted", file=sys.stderr)
         return 130
+
+
+def _silence_stdout() -> None:
+    """Point standard output at /dev/null so the interpreter's final flush cannot fail."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # not a real file (tests' StringIO)
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,12 +1,90 @@
-"""Loading the inputs shared by ``erti plot``, ``erti report`` and ``erti export``."""
+"""Inputs and outputs shared by the subcommands: loading results, checking paths, seeds.
+
+Every command checks all its output paths *before* doing any work
+(:func:`check_outputs`): an output that is a directory, read-only, in a missing folder,
+the same file as an input, or the same file as another output is refused up front, so
+that an hour of sampling is never lost to a typo and no input is ever overwritten.
+"""
 
 from __future__ import annotations
 
+import argparse
+import hashlib
+import os
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 from erti.errors import ErtiError
+from erti.io.atomic import check_output_path
 from erti.reconstruction import Reconstruction, load_reconstruction
+
+#: Largest seed accepted on the command line (numpy seeds are non-negative integers).
+MAX_SEED = 2**63 - 1
+
+
+def seed_type(text: str) -> int:
+    """argparse type of ``--seed``: an integer in ``[0, 2**63 - 1]``."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid seed {text[:40]!r}: not an integer") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(
+            f"invalid seed {value}: must be a non-negative integer below 2**63"
+        )
+    return value
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        return False
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: Iterable = ()) -> None:
+    """Refuse unusable outputs before any work is done.
+
+    Parameters
+    ----------
+    outputs : dict
+        Option name (``"-o"``, ``"--samples"``) -> path, or ``None`` if not given.
+    inputs : iterable of path-like
+        Files the command reads; no output may be one of them.
+
+    Raises
+    ------
+    ErtiError
+        An output is a directory, read-only, not a regular file, in a missing or
+        unwritable folder, one of the inputs, or the same file as another output.
+    """
+    given = [(opt, Path(p)) for opt, p in outputs.items() if p is not None]
+    for opt, path in given:
+        try:
+            check_output_path(path)
+        except ErtiError as exc:
+            raise ErtiError(f"{opt} {exc}") from None
+        for source in inputs:
+            if source is not None and _same_file(path, Path(source)):
+                raise ErtiError(f"{opt} {path}: is the input file {source}; not overwritten")
+    for i, (opt_a, a) in enumerate(given):
+        for opt_b, b in given[i + 1 :]:
+            if _same_file(a, b):
+                raise ErtiError(
+                    f"{opt_a} and {opt_b} name the same file {a}; one would replace the other"
+                )
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes (read in 1 MiB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(2**20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def load_result(path: str) -> Reconstruction:
@@ -19,24 +97,51 @@ def load_result(path: str) -> Reconstruction:
     return load_reconstruction(p)
 
 
-def load_measurement(result: Reconstruction, result_path: str, explicit: str | None):
-    """The measurement named by ``--measurement``, else the result's ``input`` if readable.
+def _note(message: str) -> None:
+    print(f"erti: note: {message}", file=sys.stderr)
 
-    An explicit file that cannot be read is an error; an unreadable ``input`` is only
-    noted on stderr (the figures that need data are then skipped).
+
+def load_measurement(result: Reconstruction, result_path: str, explicit: str | None):
+    """The measurement named by ``--measurement``, else the result's input if it is found.
+
+    The result records its input's absolute path and SHA-256 (``input``,
+    ``input_sha256``). An explicit file that cannot be read is an error; one whose hash
+    differs from the recorded one is used with a warning on stderr. Without
+    ``--measurement`` the recorded path, then the same name beside the result, are
+    tried; a file found there is used only if its hash matches (when one is recorded).
+    When none is usable, a note on stderr says why, and the figures that need data
+    are skipped.
     """
     from erti.io.read import read_measurement
 
+    recorded = getattr(result, "input_sha256", "") or ""
     if explicit is not None:
-        return read_measurement(explicit)
+        meas = read_measurement(explicit)
+        if recorded and file_sha256(explicit) != recorded:
+            print(
+                f"erti: warning: {explicit} is not the measurement this result was "
+                f"reconstructed from (SHA-256 differs from the recorded {recorded[:12]}...)",
+                file=sys.stderr,
+            )
+        return meas
     if not result.input:
+        _note("the result names no input measurement; give --measurement FILE")
         return None
-    candidates = [Path(result.input), Path(result_path).parent / result.input]
+    name = Path(result.input)
+    candidates = [name, Path(result_path).parent / name, Path(result_path).parent / name.name]
+    seen: list[Path] = []
     for candidate in candidates:
-        if candidate.is_file():
-            try:
-                return read_measurement(candidate)
-            except ErtiError as exc:
-                print(f"erti: note: not using the result's input ({exc})", file=sys.stderr)
-                return None
+        if candidate in seen or not candidate.is_file():
+            continue
+        seen.append(candidate)
+        if recorded and file_sha256(candidate) != recorded:
+            _note(f"not using {candidate}: its SHA-256 differs from the result's input")
+            continue
+        try:
+            return read_measurement(candidate)
+        except ErtiError as exc:
+            _note(f"not using the result's input ({exc})")
+            return None
+    if not seen:
+        _note(f"the result's input {result.input} was not found; give --measurement FILE")
     return None

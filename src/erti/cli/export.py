@@ -13,7 +13,13 @@ def register(subparsers) -> None:
         "occupancy grid of the plan view).",
     )
     p.add_argument("result", metavar="RESULT.json", help="reconstruction (or reference .mat)")
-    p.add_argument("-o", "--output", metavar="FILE", required=True)
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="FILE",
+        required=True,
+        help="file to write; its extension chooses the format (.ply .obj .glb .npz .png)",
+    )
     p.add_argument(
         "--cell-size-m", type=float, default=0.05, help="occupancy cell size (m, default 0.05)"
     )
@@ -30,7 +36,7 @@ def run(args) -> int:
     """Check the format, load, export."""
     from pathlib import Path
 
-    from erti.cli._inputs import load_result
+    from erti.cli._inputs import check_outputs, load_result
     from erti.errors import ErtiError
     from erti.export import GRID_FORMATS, MESH_FORMATS, export_result
 
@@ -40,6 +46,7 @@ def run(args) -> int:
         raise ErtiError(
             f"{args.output}: unknown export format {suffix or '(none)'!r} (use {known})"
         )
+    check_outputs({"-o": args.output}, inputs=[args.result])
     result = load_result(args.result)
     print(
         export_result(

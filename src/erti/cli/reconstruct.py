@@ -7,6 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from erti.cli._inputs import check_outputs, file_sha256, seed_type
 from erti.errors import ErtiError
 
 
@@ -28,7 +29,9 @@ def register(subparsers) -> None:
         metavar="OUT.json",
         help="result file (default: INPUT's name with .erti.json, here)",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--seed", type=seed_type, default=0, help="random seed, an integer >= 0 (default 0)"
+    )
     p.add_argument(
         "--iterations",
         type=int,
@@ -39,15 +42,20 @@ def register(subparsers) -> None:
         "--chains", type=int, default=None, help="independent chains, run in parallel (default 2)"
     )
     p.add_argument(
-        "--config", metavar="FILE", help="YAML/TOML file of settings (see docs/reconstruction.md)"
+        "--config",
+        metavar="FILE",
+        help="YAML/TOML/JSON file of settings (--print-config lists them; see docs/inference.md)",
     )
     p.add_argument(
         "--spot-span-rad",
         type=float,
         default=None,
-        help="angular span of the spots for files that do not store angles",
+        help="angular span (rad) of the spot arc for .mat files that do not store spot "
+        "angles (default 0.95*pi; at least 5 deg)",
     )
-    p.add_argument("--samples", metavar="OUT.h5", help="also keep the posterior samples")
+    p.add_argument(
+        "--samples", metavar="OUT.h5", help="also keep the posterior samples (erti-samples HDF5)"
+    )
     p.add_argument("--report", metavar="REPORT.html", help="also write the HTML report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
@@ -108,11 +116,19 @@ def run(args: argparse.Namespace) -> int:
             {**settings.to_dict(), **changes}, source="command line"
         )
     output = Path(args.output) if args.output else Path(Path(args.input).stem + ".erti.json")
-    for path in (output, args.samples, args.report):
-        if path is not None and not Path(path).parent.resolve().is_dir():
-            raise ErtiError(f"{path}: output folder {Path(path).parent} does not exist")
+    check_outputs(
+        {"-o": output, "--samples": args.samples, "--report": args.report},
+        inputs=[args.input, args.config],
+    )
 
     meas = read_measurement(args.input, spot_span_rad=args.spot_span_rad)
+    from erti.limits import check_memory, reconstruction_memory_bytes
+
+    check_memory(
+        reconstruction_memory_bytes(meas, settings),
+        "reconstructing it with these settings (range grid, templates, samples)",
+        str(args.input),
+    )
     update, close = _progress_bar(not args.quiet and sys.stderr.isatty())
     try:
         result = reconstruct(
@@ -120,7 +136,11 @@ def run(args: argparse.Namespace) -> int:
         )
     finally:
         close()
-    result = dataclasses.replace(result, input=Path(args.input).name)
+    result = dataclasses.replace(
+        result,
+        input=str(Path(args.input).resolve()),
+        input_sha256=file_sha256(args.input),
+    )
     result.save_json(output)
     if args.report:
         from erti.report import write_report
@@ -135,7 +155,7 @@ def _summary(result, output: Path, args) -> None:
     rhat = result.diagnostics.get("rhat", {})
     worst = max((v for v in rhat.values() if v == v), default=float("nan"))
     sure = sum(1 for f in result.facets if f.existence_probability >= 0.9)
-    print(f"input:    {result.input}  ({len(result.wedges)} wedges)")
+    print(f"input:    {args.input}  ({len(result.wedges)} wedges)")
     print(f"facets:   {len(result.facets)} ({sure} with existence probability >= 0.9)")
     if c is not None:
         print(f"ceiling:  {c.height_m:.2f} +- {c.height_std_m:.2f} m, albedo {c.albedo:.2f}")

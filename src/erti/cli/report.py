@@ -8,6 +8,10 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "report",
         help="write a self-contained interactive HTML report of a reconstruction",
+        description="Write one self-contained HTML file (no network needed to view it): "
+        "the room in 3D (rotate, hover a facet for its numbers), the plan view, the fit "
+        "wedge by wedge and the measurement (when the measurement is found), the facet "
+        "table with posterior standard deviations, settings and diagnostics.",
     )
     p.add_argument("result", metavar="RESULT.json", help="reconstruction (or reference .mat)")
     p.add_argument(
@@ -15,15 +19,18 @@ def register(subparsers) -> None:
         metavar="FILE",
         help="the measurement (default: the result's input file, if readable)",
     )
-    p.add_argument("-o", "--output", metavar="REPORT.html", required=True)
+    p.add_argument(
+        "-o", "--output", metavar="REPORT.html", required=True, help="the HTML file to write"
+    )
     p.set_defaults(handler=run)
 
 
 def run(args) -> int:
     """Load, render the report, write it atomically."""
-    from erti.cli._inputs import load_measurement, load_result
+    from erti.cli._inputs import check_outputs, load_measurement, load_result
     from erti.report import write_report
 
+    check_outputs({"-o": args.output}, inputs=[args.result, args.measurement])
     result = load_result(args.result)
     measurement = load_measurement(result, args.result, args.measurement)
     write_report(result, measurement, args.output)

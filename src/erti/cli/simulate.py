@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import secrets
 
 import numpy as np
 
+from erti.cli._inputs import check_outputs, seed_type
 from erti.errors import ErtiError
 
 
@@ -20,8 +23,14 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("scene", nargs="?", metavar="SCENE", help="scene file or built-in name")
-    p.add_argument("-o", "--output", metavar="OUT.h5", help="measurement file to write")
-    p.add_argument("--seed", type=int, default=None, help="random seed of the photon noise")
+    p.add_argument("-o", "--output", metavar="OUT.h5", help="measurement file to write (erti HDF5)")
+    p.add_argument(
+        "--seed",
+        type=seed_type,
+        default=None,
+        help="random seed of the photon noise, an integer >= 0 (default: a fresh random "
+        "seed, printed and recorded in the file's provenance notes)",
+    )
     p.add_argument("--list", action="store_true", help="list the built-in scenes and exit")
     p.set_defaults(handler=run)
 
@@ -44,8 +53,14 @@ def run(args: argparse.Namespace) -> int:
     from erti.io.hdf5 import write_measurement
     from erti.preprocess import difference, wedge_snr
 
+    check_outputs({"-o": args.output}, inputs=[args.scene])
     scene, acquisition = load_scene(args.scene)
-    meas = simulate(scene, acquisition, rng=args.seed)
+    seed = secrets.randbits(63) if args.seed is None else args.seed
+    meas = simulate(scene, acquisition, rng=seed)
+    prov = meas.provenance
+    meas = meas.replace(
+        provenance=dataclasses.replace(prov, notes=f"{prov.notes}\nnoise seed: {seed}")
+    )
     write_measurement(meas, args.output)
     totals = meas.counts.sum(axis=1)
     snr = wedge_snr(difference(meas))
@@ -59,5 +74,6 @@ def run(args: argparse.Namespace) -> int:
         f"(mean {totals.mean() / meas.dwell_s:.3g} /s)"
     )
     print(f"SNR:     median wedge SNR {float(np.median(snr)):.1f}")
+    print(f"seed:    {seed}")
     print(f"output:  {args.output}")
     return 0
