@@ -9,11 +9,10 @@ Frame (every part of erti uses it): origin at the base of the edge; the occludin
 runs along +x at y = 0; the hidden scene is y > 0; z is up; metres, seconds, radians.
 """
 
+from erti._version import __version__
 from erti.errors import ErtiError
 from erti.measurement import Measurement, Provenance
 from erti.scene import Ceiling, Cylinder, Scene, Wall
-
-__version__ = "0.1.0"
 
 __all__ = [
     "Ceiling",

@@ -7,7 +7,7 @@ in transformed units, and ``point_cloud.ceiling`` the ceiling's ``height`` (m) a
 that erti's figures, report and exporters can show it and so that erti's answers can be
 compared with the authors'. It is a result, not ground truth.
 
-Conversions (from the reference code, see ``/work/shared/data/erti2020/README.md``):
+Conversions (from the reference code, described in ``docs/data-format.md``):
 
 * range ``u = t0_bin * c * Tbin / 2`` with ``Tbin = 64 ps`` (their x4 time rebinning);
 * albedo ``exp(a + 1)``;
@@ -17,7 +17,7 @@ Conversions (from the reference code, see ``/work/shared/data/erti2020/README.md
   rotated counter-clockwise from the wedge bisector) for every facet.
 
 Wedges: the 2020 files store no spot angles; the ``L`` wedges are spread evenly over
-``spot_span_rad`` from azimuth pi downwards (erti-model.md, "Frame and wedges").
+``spot_span_rad`` from azimuth pi downwards (docs/data-format.md, "Spot angles").
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from erti.constants import DEFAULT_SPOT_SPAN_RAD, SPEED_OF_LIGHT_M_PER_S
+from erti.constants import DEFAULT_SPOT_SPAN_RAD, MIN_SPOT_SPAN_RAD, SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
 from erti.geometry import facet_endpoints
 from erti.reconstruction import CeilingEstimate, FacetEstimate, Reconstruction, WedgeInfo
@@ -119,16 +119,33 @@ def read_reference_reconstruction(
     """
     import scipy.io
 
+    from erti.io.files import check_input_file
+
     path = Path(path)
     source = str(path)
-    if not path.is_file():
-        raise ErtiError(f"{source}: no such file")
-    if not 0 < spot_span_rad <= math.pi:
-        raise ErtiError(f"spot span must lie in (0, pi] rad, got {spot_span_rad}")
+    check_input_file(path, "reference output (.mat)")
+    if not MIN_SPOT_SPAN_RAD <= spot_span_rad <= math.pi:
+        raise ErtiError(
+            f"spot span must lie in [{MIN_SPOT_SPAN_RAD:.4f}, pi] rad, got {spot_span_rad}"
+        )
+    wanted = ("point_cloud", "data", "elapsed_time", "inference", "hyperpriors")
     try:
-        mat = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
-    except (ValueError, OSError, NotImplementedError, IndexError, TypeError) as exc:
-        raise ErtiError(f"{source}: not a readable MATLAB file ({exc})") from None
+        declared = {name for name, _, _ in scipy.io.whosmat(str(path))}
+        if "point_cloud" not in declared:
+            raise ErtiError(f"{source}: no 'point_cloud' variable (not a reference output)")
+        mat = scipy.io.loadmat(
+            path,
+            squeeze_me=True,
+            struct_as_record=False,
+            variable_names=[n for n in wanted if n in declared],
+        )
+    except ErtiError:
+        raise
+    except MemoryError:
+        raise ErtiError(f"{source}: out of memory reading the MATLAB file") from None
+    except Exception as exc:  # scipy raises ValueError, OSError, zlib.error, ...
+        detail = (str(exc).splitlines() or [type(exc).__name__])[0][:200]
+        raise ErtiError(f"{source}: not a readable MATLAB file ({detail})") from None
     if "point_cloud" not in mat:
         raise ErtiError(f"{source}: no 'point_cloud' variable (not a reference output)")
     cloud = mat["point_cloud"]
@@ -209,7 +226,7 @@ def read_reference_reconstruction(
     measured_path = path.parent / measured
     input_name = str(measured_path) if measured_path.is_file() else measured
 
-    return Reconstruction(
+    result = Reconstruction(
         input=input_name,
         wedges=wedges,
         ceiling=ceiling,
@@ -227,3 +244,5 @@ def read_reference_reconstruction(
         },
         diagnostics=diagnostics,
     )
+    # the same checks as a result file (ranges, heights, wedges): one line if broken
+    return Reconstruction.from_dict(result.to_dict(), source=source)

@@ -10,7 +10,7 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
 from erti.errors import ErtiError
-from erti.export import ceiling_outline_xy, facet_quads
+from erti.mesh import ceiling_outline_xy, facet_quads
 from erti.reconstruction import Reconstruction
 
 __all__ = ["plot_scene_3d"]

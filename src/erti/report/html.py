@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from erti import __version__
+from erti._version import __version__
 from erti.errors import ErtiError
 from erti.io.atomic import atomic_path
 from erti.measurement import Measurement

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from erti.export import ceiling_outline_xy, facet_quads
+from erti.mesh import ceiling_outline_xy, facet_quads
 from erti.reconstruction import Reconstruction
 
 __all__ = ["SCENE_DIV_ID", "facet_hover_text", "scene_figure", "scene_html"]
