@@ -51,5 +51,7 @@ MAX_TOTAL_COUNTS = 2**53
 #: thin that their differences hold no signal; the 2020 arc spans 171 deg.
 MIN_SPOT_SPAN_RAD = math.radians(5.0)
 
-#: Largest dwell time per spot accepted (s): 10^7 s, about four months.
+#: Dwell times per spot accepted (s): 1 us (one laser pulse train) to 10^7 s (about four
+#: months).
+MIN_DWELL_S = 1e-6
 MAX_DWELL_S = 1e7

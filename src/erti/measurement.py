@@ -15,6 +15,7 @@ from erti.constants import (
     DEFAULT_SPOT_SPAN_RAD,
     MAX_BIN_WIDTH_S,
     MAX_DWELL_S,
+    MIN_DWELL_S,
     MAX_TOTAL_COUNTS,
     MAX_WINDOW_S,
     MIN_BIN_WIDTH_S,
@@ -160,10 +161,12 @@ class Measurement:
             )
         object.__setattr__(self, "bin_width_s", bw)
         dwell = float(self.dwell_s)
-        if not np.isfinite(dwell) or dwell <= 0 or dwell > MAX_DWELL_S:
+        if not np.isfinite(dwell) or dwell <= 0:
+            raise ErtiError(f"{src}: dwell must be a positive number of seconds, got {dwell}")
+        if not MIN_DWELL_S <= dwell <= MAX_DWELL_S:
             raise ErtiError(
-                f"{src}: dwell must be a positive number of seconds up to {MAX_DWELL_S:g}, "
-                f"got {dwell}"
+                f"{src}: dwell {dwell:g} s is implausible (expected {MIN_DWELL_S:g} to "
+                f"{MAX_DWELL_S:g} s per spot)"
             )
         object.__setattr__(self, "dwell_s", dwell)
         if self.first_bin_s is not None:

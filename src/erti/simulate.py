@@ -31,6 +31,7 @@ from erti.constants import (
     DEFAULT_SPOT_SPAN_RAD,
     MAX_BIN_WIDTH_S,
     MAX_DWELL_S,
+    MIN_DWELL_S,
     MAX_TOTAL_COUNTS,
     MAX_WINDOW_S,
     MIN_BIN_WIDTH_S,
@@ -144,8 +145,8 @@ class Acquisition:
                 raise bad(key, "> 0 (seconds)")
         if not MIN_BIN_WIDTH_S <= self.bin_width_s <= MAX_BIN_WIDTH_S:
             raise bad("bin_width_s", f"in [{MIN_BIN_WIDTH_S:g}, {MAX_BIN_WIDTH_S:g}] s")
-        if not self.dwell_s <= MAX_DWELL_S:
-            raise bad("dwell_s", f"at most {MAX_DWELL_S:g} s")
+        if not MIN_DWELL_S <= self.dwell_s <= MAX_DWELL_S:
+            raise bad("dwell_s", f"in [{MIN_DWELL_S:g}, {MAX_DWELL_S:g}] s")
         if self.num_bins * self.bin_width_s > MAX_WINDOW_S:
             raise bad("num_bins", f"such that num_bins x bin_width_s <= {MAX_WINDOW_S:g} s")
         # counts, the rendered transient, the mean and the Poisson draw: ~6 float64 arrays
