@@ -229,12 +229,12 @@ def hdf5_cases(draw):
         )
     elif defect == "scalar_attr":
         key = draw(st.sampled_from(["bin_width_s", "dwell_s", "first_bin_s"]))
-        value = draw(st.sampled_from([1.0, 1e-30, math.nan, -1.0, math.inf, 1e10, "x"]))
-        if key == "first_bin_s" and value == 1.0:
-            value = 1e10
-        if key == "dwell_s" and value == 1.0:
-            value = 1e30
-        detail = (key, value)
+        bad = {
+            "bin_width_s": [1.0, 1e-30, math.nan, -1.0, math.inf, 1e-7, "x"],
+            "dwell_s": [1e30, 1e-30, math.nan, -1.0, math.inf, 0.0, "x"],
+            "first_bin_s": [1.0, -1.0, math.nan, math.inf, 1e10, "x"],
+        }[key]
+        detail = (key, draw(st.sampled_from(bad)))
     elif defect == "angles":
         detail = draw(st.sampled_from(["increasing", "positive", "short", "nan"]))
     elif defect == "irf":

@@ -105,6 +105,10 @@ def _load(path: Path) -> dict:
         if name not in _VARIABLES or name in wanted:
             continue
         wanted.append(name)
+        if name in ("Y", "histData") and cls == "logical":
+            raise ErtiError(
+                f"{path}: variable {name!r} is a logical (true/false) array, not photon counts"
+            )
         elements = float(np.prod([float(n) for n in shape])) if shape else 1.0
         # the counts are converted to int64 once read: count those 8 bytes as well
         nbytes = elements * (_CLASS_BYTES.get(cls, 8) + (8 if name in ("Y", "histData") else 0))

@@ -1,0 +1,160 @@
+"""No output is lost: outputs are checked before the work, inputs are never overwritten;
+seeds, help texts and the result's record of its input."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from erti.cli import build_parser, main
+from erti.io.hdf5 import write_measurement
+from erti.io.read import read_measurement
+from erti.measurement import Measurement, default_spot_angles_rad
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _run(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:
+            rc = exc.code
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _one_line(err: str) -> str:
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("erti: error: "), err
+    return lines[0]
+
+
+@pytest.fixture
+def meas_file(tmp_path) -> Path:
+    rng = np.random.default_rng(1)
+    meas = Measurement(
+        counts=rng.poisson(30.0, size=(4, 300)),
+        bin_width_s=16e-12,
+        spot_angles_rad=default_spot_angles_rad(4),
+        dwell_s=1.0,
+    )
+    path = tmp_path / "m.h5"
+    write_measurement(meas, path)
+    return path
+
+
+def _unchanged(folder: Path):
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["-o", "{m}"], "is the input file"),
+        (["-o", "{d}/out.json", "--samples", "{d}/out.json"], "name the same file"),
+        (["-o", "{d}/out.json", "--report", "{d}/out.json"], "name the same file"),
+        (["-o", "{d}/out.json", "--report", "{d}"], "is a directory"),
+        (["-o", "{d}"], "is a directory"),
+        (["-o", "{d}/nowhere/out.json"], "does not exist"),
+        (["--seed", "-1"], "invalid seed -1"),
+    ],
+)
+def test_reconstruct_refuses_before_any_work(meas_file, extra, words):
+    folder = meas_file.parent
+    before = _unchanged(folder)
+    argv = ["reconstruct", str(meas_file), "--quiet"]
+    argv += [a.format(m=meas_file, d=folder) for a in extra]
+    rc, out, err = _run(argv)
+    assert rc == 2 and words in _one_line(err) and out == ""
+    assert _unchanged(folder) == before
+
+
+def test_simulate_does_not_overwrite_its_scene(tmp_path):
+    scene = tmp_path / "s.yaml"
+    scene.write_text("walls: [{p0: [-1, 0.5], p1: [1, 0.5], height_m: 1}]\n")
+    rc, _, err = _run(["simulate", str(scene), "-o", str(scene)])
+    assert rc == 2 and "is the input file" in _one_line(err)
+    assert scene.read_text().startswith("walls:")
+
+
+def test_simulate_states_and_records_its_seed(tmp_path):
+    scene = tmp_path / "s.yaml"
+    scene.write_text(
+        "walls: [{p0: [-1, 0.5], p1: [1, 0.5], height_m: 1}]\n"
+        "acquisition: {num_spots: 3, num_bins: 200}\n"
+    )
+    rc, out, _ = _run(["simulate", str(scene), "-o", str(tmp_path / "a.h5")])
+    assert rc == 0
+    seed = int(next(line for line in out.splitlines() if line.startswith("seed:")).split()[1])
+    notes = read_measurement(tmp_path / "a.h5").provenance.notes
+    assert f"noise seed: {seed}" in notes
+    # the recorded seed reproduces the counts
+    assert _run(["simulate", str(scene), "-o", str(tmp_path / "b.h5"), "--seed", str(seed)])[0] == 0
+    np.testing.assert_array_equal(
+        read_measurement(tmp_path / "a.h5").counts, read_measurement(tmp_path / "b.h5").counts
+    )
+    help_text = _subparser("simulate").format_help()
+    assert "default: a fresh random seed" in " ".join(help_text.split())
+
+
+def _subparser(name: str):
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    return sub.choices[name]
+
+
+def test_help_texts():
+    report = _subparser("report")
+    assert report.description and "self-contained" in report.description
+    for name in ("report", "export"):
+        out = next(a for a in _subparser(name)._actions if "-o" in a.option_strings)
+        assert out.help
+    config = next(a for a in _subparser("reconstruct")._actions if a.dest == "config")
+    cited = [w for w in config.help.replace(")", " ").split() if w.startswith("docs/")]
+    assert cited and all((REPO / w).is_file() for w in cited)
+
+
+def test_usage_errors_are_one_line():
+    rc, _, err = _run(["reconstruct", "--no-such-option"])
+    assert rc == 2 and "unrecognized arguments" in _one_line(err)
+    rc, _, err = _run(["frobnicate"])
+    assert rc == 2 and "invalid choice" in _one_line(err)
+
+
+def test_result_records_the_input_path_and_hash(meas_file, tmp_path):
+    out = tmp_path / "r.json"
+    rc, _, err = _run(["reconstruct", str(meas_file), "-o", str(out), "--iterations", "4",
+                       "--chains", "1", "--quiet"])  # fmt: skip
+    assert rc == 0, err
+    d = json.loads(out.read_text())
+    assert d["input"] == str(meas_file.resolve())
+    assert d["input_sha256"] == hashlib.sha256(meas_file.read_bytes()).hexdigest()
+
+    # plot finds it by its recorded path and draws all four figures
+    rc, stdout, err = _run(["plot", str(out), "-o", str(tmp_path / "fig")])
+    assert rc == 0, err
+    assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == [
+        "fit.png", "measurement.png", "plan_view.png", "scene_3d.png",
+    ]  # fmt: skip
+
+    # another file under that name is not used; the skipped figures are named
+    meas = read_measurement(meas_file)
+    write_measurement(meas.replace(counts=meas.counts + 1), meas_file)
+    rc, stdout, err = _run(["plot", str(out), "-o", str(tmp_path / "fig2")])
+    assert rc == 0
+    assert "SHA-256 differs" in err and "skipped fit.png, measurement.png" in err
+    assert sorted(p.name for p in (tmp_path / "fig2").iterdir()) == [
+        "plan_view.png", "scene_3d.png",
+    ]  # fmt: skip
+    # an explicit --measurement that does not match is used, with a warning
+    rc, _, err = _run(
+        ["plot", str(out), "-o", str(tmp_path / "fig3"), "--measurement", str(meas_file)]
+    )
+    assert rc == 0 and "erti: warning:" in err and "not the measurement" in err
