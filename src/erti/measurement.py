@@ -15,10 +15,10 @@ from erti.constants import (
     DEFAULT_SPOT_SPAN_RAD,
     MAX_BIN_WIDTH_S,
     MAX_DWELL_S,
-    MIN_DWELL_S,
     MAX_TOTAL_COUNTS,
     MAX_WINDOW_S,
     MIN_BIN_WIDTH_S,
+    MIN_DWELL_S,
     SPEED_OF_LIGHT_M_PER_S,
 )
 from erti.errors import ErtiError
