@@ -11,7 +11,7 @@ unit normal ``n = (cos(beta + phi), sin(beta + phi))``, where ``phi = orientatio
 is the signed rotation of the normal from the bisector (positive: counter-clockwise,
 the facet's nearer end towards ``theta_max``). ``distance_m`` is the distance ``u`` from
 the origin to the facet's nearest point inside the wedge, so the foot of the
-perpendicular lies at ``v = u cos(max(0, |phi| - g))`` (erti-model.md section 3).
+perpendicular lies at ``v = u cos(max(0, |phi| - g))`` (docs/model.md, Facets).
 """
 
 from __future__ import annotations

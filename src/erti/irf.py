@@ -5,7 +5,7 @@ inference). An IRF is a 1D array of odd length ``2 m + 1`` whose centre sample `
 time zero, sampled at the histogram's bin width, non-negative and summing to 1; it
 blurs a transient by discrete convolution ('same' alignment).
 
-Gaussian (erti-model.md section 3, "Instrument response"): sample ``j`` (``j = -m .. m``)
+Gaussian (docs/model.md, "Instrument response"): sample ``j`` (``j = -m .. m``)
 is the Gaussian's probability mass over the bin ``[(j - 1/2) dt, (j + 1/2) dt]``,
 
     irf[j] = Phi((j + 1/2) dt / sigma) - Phi((j - 1/2) dt / sigma)            (I.1)

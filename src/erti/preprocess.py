@@ -3,7 +3,7 @@
 Pure functions: each returns a new :class:`~erti.measurement.Measurement` or
 :class:`WedgeSignals` and leaves its input untouched.
 
-Differencing (erti-model.md section 2): ``y_k = m_{k+1} - m_k`` keeps only the light of
+Differencing (Rapp et al. 2020): ``y_k = m_{k+1} - m_k`` keeps only the light of
 hidden wedge ``k``; each bin is a Skellam variable (difference of two independent
 Poisson counts) whose variance ``m_{k+1} + m_k`` is estimated from the counts.
 """
@@ -200,7 +200,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 
 def difference(meas: Measurement) -> WedgeSignals:
-    """Difference adjacent spots: ``y_k = m_{k+1} - m_k`` (erti-model.md section 2).
+    """Difference adjacent spots: ``y_k = m_{k+1} - m_k`` (Rapp et al. 2020).
 
     Parameters
     ----------

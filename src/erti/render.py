@@ -6,7 +6,7 @@ surface is cut into small patches and the transient is the sum of their contribu
 (Both take their instrument response from :mod:`erti.irf`; it is not part of the light
 transport under check.)
 
-Radiometry (erti-model.md section 3, confocal Lambertian): a visible patch of area ``dA``
+Radiometry (docs/simulator.md; confocal Lambertian): a visible patch of area ``dA``
 at distance ``R`` from the origin, height ``z``, whose normal makes cosine ``cos_s`` with
 the line to the origin, contributes
 

@@ -8,7 +8,7 @@ Model (docs/simulator.md): for spot ``k`` and time bin ``i``,
     counts[k, i] ~ Poisson(mean[k, i])                                       (S.2)
 
 where ``h_k`` is the brute-force transient of the hidden azimuths ``[phi_k + pi, pi]``
-(:func:`erti.render.render_spot_histograms`, erti-model.md section 3) and ``irf`` a Gaussian
+(:func:`erti.render.render_spot_histograms`, docs/model.md) and ``irf`` a Gaussian
 instrument response. The hidden light is rendered by brute force, not by the closed-form
 facet model, so that reconstructions of simulated data are not the model checked against
 itself. The visible-scene light and background are the same for every spot and cancel in

@@ -1,6 +1,6 @@
 """Preparing one resolution level: data, range grid, data scale, ceiling and candidates.
 
-Follows erti-model.md section 5 ("Initialisation"):
+Follows docs/inference.md, section 1 (the data of a level and the initial guess):
 
 * the **gate**: bins with no counts in any spot lie outside the detector's gate and
   carry no information (zero weight);

@@ -1,6 +1,6 @@
 """The posterior of one resolution level: data, likelihood and prior together.
 
-The likelihood (erti-model.md section 2) treats the bins of every wedge's difference
+The likelihood (docs/inference.md, section 3) treats the bins of every wedge's difference
 ``y_k = m_{k+1} - m_k`` as independent given the scene:
 
 * ``"gaussian"`` (default): ``y_kt ~ N(gain * u_kt, m_{k+1,t} + m_{k,t})``, the Gaussian
@@ -97,7 +97,7 @@ class LevelData(NamedTuple):
 def to_physical(rows, nk, ceil_h, r0, step, phi_max, out):
     """Transformed rows ``[t, a, h, o]`` to forward-model rows (``out``, shape (>= nk, 4)).
 
-    ``distance = r0 + t step``, ``height = min(exp(h), ceiling)`` (erti-model.md section 5:
+    ``distance = r0 + t step``, ``height = min(exp(h), ceiling)`` (docs/inference.md, section 6:
     heights capped at the ceiling), ``albedo = exp(a)``, ``phi = phi_max tanh(o)``.
     """
     for i in range(nk):

@@ -5,7 +5,7 @@ Facets live on a grid: wedge ``k`` in ``0..L-1`` and range cell ``t`` in ``0..G-
 unbounded: ``a = log albedo``, ``h = log height_m``, ``o`` with
 ``orientation_rad = orientation_max_rad * tanh(o)``.
 
-The log prior of a configuration ``x`` (erti-model.md section 4) is
+The log prior of a configuration ``x`` (docs/inference.md, section 3, Prior) is
 
     log p(x) = n(x) log(beta)                                    Poisson reference
                - eta * A(x) / |B|                                area interaction

@@ -2,7 +2,7 @@
 
 ``reconstruct(measurement, settings, seed=...)``:
 
-1. leave out a first wedge corrupted by the wall edge (erti-model.md section 2);
+1. leave out a first wedge corrupted by the wall edge (docs/inference.md, section 1);
 2. **coarse level** (adjacent spot pairs summed, time rebinned): estimate ceiling and
    data scale, start from one matched-filter facet per wedge, run
    ``iterations * num_wedges`` moves;

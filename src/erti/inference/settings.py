@@ -30,7 +30,7 @@ MAX_WIDTH_FACTOR = 10.0
 
 @dataclass(frozen=True)
 class ReconstructionSettings:
-    """All hyperparameters of erti's reconstruction (erti-model.md sections 4 and 5).
+    """All hyperparameters of erti's reconstruction (docs/inference.md, sections 3 and 6).
 
     Sampler
     -------
@@ -71,7 +71,7 @@ class ReconstructionSettings:
     drop_corrupted_first_wedge : bool
         Detect a first difference corrupted by the wall edge and leave it out.
 
-    Prior (marked point process, erti-model.md section 4)
+    Prior (marked point process, docs/inference.md section 3)
     ------------------------------------------------------
     facets_per_wedge : float
         Poisson reference intensity, as expected facets per wedge; the total reference
@@ -116,7 +116,7 @@ class ReconstructionSettings:
         Weight of the uniform part of the birth-range distribution (the rest follows
         the matched filter), keeping every range reachable.
 
-    Post-processing (erti-model.md section 5)
+    Post-processing (docs/inference.md section 6)
     -----------------------------------------
     min_height_m : float
         Facets shorter than this are removed.

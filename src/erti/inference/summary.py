@@ -1,6 +1,6 @@
 """From chains to a result: MAP post-processing, per-facet posterior statistics, R-hat.
 
-* **Post-processing** of the MAP configuration (erti-model.md section 5): heights are
+* **Post-processing** of the MAP configuration (docs/inference.md, section 6): heights are
   capped at the ceiling (already in the forward model's parameter map); facets shorter
   than ``min_height_m`` or whose removal lowers their wedge's log-likelihood by less than
   ``min_delta_loglik`` are removed; a facet whose orientation sign the posterior leaves

@@ -2,7 +2,7 @@
 
 Birth: pick a wedge uniformly, a range cell from the wedge's candidate distribution
 ``q_k`` (matched filter mixed with a uniform floor), and marks from the conditional
-prior given the parents in the previous wedge (erti-model.md section 5). Death: remove a
+prior given the parents in the previous wedge (docs/inference.md, section 4). Death: remove a
 facet chosen uniformly among all ``N``. With ``P(birth) = P(death) = 1/2``:
 
     log ratio(birth x -> x + xi) = log[(1/(N+1))] - log[(1/L) q_k(t) g(m | parents)]
