@@ -158,3 +158,15 @@ def test_result_records_the_input_path_and_hash(meas_file, tmp_path):
         ["plot", str(out), "-o", str(tmp_path / "fig3"), "--measurement", str(meas_file)]
     )
     assert rc == 0 and "erti: warning:" in err and "not the measurement" in err
+
+
+def test_reconstruct_checks_the_memory_budget_before_sampling(meas_file, monkeypatch):
+    # reading the 4 x 300 counts needs ~11 kB; the samples alone of 2 chains x 2 levels x
+    # 751 samples x 3 wedges x 64 bytes are ~577 kB: a budget of 100 kB lets the file be
+    # read and refuses the reconstruction
+    monkeypatch.setenv("ERTI_MEMORY_BUDGET_GIB", str(100_000 / 1024**3))
+    folder = meas_file.parent
+    before = _unchanged(folder)
+    rc, _, err = _run(["reconstruct", str(meas_file), "-o", str(folder / "r.json"), "--quiet"])
+    assert rc == 2 and "memory budget of 97.7 KiB" in _one_line(err)
+    assert _unchanged(folder) == before

@@ -1,13 +1,7 @@
 """Posterior samples as HDF5 (``erti reconstruct --samples OUT.h5``).
 
-Layout (format ``erti-samples``, version 1), one group per chain ``chain_<c>``:
-
-* ``offsets`` (num_samples + 1,): sample ``s``'s facets are rows ``offsets[s]:offsets[s+1]``;
-* ``wedge`` (num_rows,): wedge index of each facet row (original numbering);
-* ``facets`` (num_rows, 4): ``distance_m, height_m, albedo, orientation_rad`` (attribute
-  ``columns``), heights capped at the sample's ceiling;
-* ``log_posterior``, ``num_facets`` (num_samples,), ``ceiling`` (num_samples, 2): height (m)
-  and albedo.
+The file format (``erti-samples``, version 1) and its reader are in
+:mod:`erti.io.samples`; this module turns the sampler's chains into its arrays.
 """
 
 from __future__ import annotations
@@ -19,7 +13,7 @@ import numpy as np
 from erti.inference.posterior import Posterior
 from erti.inference.sampler import ChainResult
 from erti.inference.summary import physical_rows
-from erti.io.atomic import atomic_path
+from erti.io.samples import ChainSamples, write_samples_file
 
 __all__ = ["write_samples"]
 
@@ -28,32 +22,25 @@ def write_samples(
     path: str | os.PathLike, chains: list[ChainResult], post: Posterior, wedge_offset: int = 0
 ) -> None:
     """Write the chains' post-burn-in samples of the fine level atomically."""
-    import h5py
-
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"] = "erti-samples"
-        f.attrs["format_version"] = 1
-        f.attrs["frame"] = "origin at the edge base; occluding wall along +x at y=0; z up"
-        for c, ch in enumerate(chains):
-            g = f.create_group(f"chain_{c}")
-            counts = [len(idx) for idx, _ in ch.samples]
-            offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-            wedge = (
-                np.concatenate([idx for idx, _ in ch.samples])
-                if ch.samples
-                else np.zeros(0, np.int64)
+    chain_arrays = []
+    for ch in chains:
+        counts = [len(idx) for idx, _ in ch.samples]
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        wedge = (
+            np.concatenate([idx for idx, _ in ch.samples]) if ch.samples else np.zeros(0, np.int64)
+        )
+        rows = [
+            physical_rows(r, post, float(ch.trace_ceiling[s, 0]))
+            for s, (_, r) in enumerate(ch.samples)
+        ]
+        chain_arrays.append(
+            ChainSamples(
+                offsets=offsets,
+                wedge=post.data.wedge_index[wedge] + wedge_offset,
+                facets=np.concatenate(rows) if rows else np.zeros((0, 4)),
+                log_posterior=ch.trace_log_posterior,
+                num_facets=ch.trace_num_facets,
+                ceiling=ch.trace_ceiling,
             )
-            rows = []
-            for s, (_, r) in enumerate(ch.samples):
-                rows.append(physical_rows(r, post, float(ch.trace_ceiling[s, 0])))
-            facets = np.concatenate(rows) if rows else np.zeros((0, 4))
-            g.create_dataset("offsets", data=offsets)
-            g.create_dataset(
-                "wedge", data=post.data.wedge_index[wedge] + wedge_offset, compression="gzip"
-            )
-            ds = g.create_dataset("facets", data=facets, compression="gzip")
-            ds.attrs["columns"] = "distance_m, height_m, albedo, orientation_rad"
-            g.create_dataset("log_posterior", data=ch.trace_log_posterior)
-            g.create_dataset("num_facets", data=ch.trace_num_facets)
-            ds = g.create_dataset("ceiling", data=ch.trace_ceiling)
-            ds.attrs["columns"] = "height_m, albedo"
+        )
+    write_samples_file(path, chain_arrays)
