@@ -376,6 +376,14 @@ def _parse_reconstruction(cls, d: Any, source: str) -> Reconstruction:
         indices = {w.index for w in wedges}
         if len(indices) != len(wedges):
             raise _Bad("wedges: two wedges share an index")
+        # erti's order: wedge 0 nearest azimuth pi, later wedges at lower azimuths, no overlap
+        ordered = sorted(wedges, key=lambda w: w.index)
+        for a, b in zip(ordered, ordered[1:], strict=False):
+            if b.theta_max_rad > a.theta_min_rad + 1e-9:
+                raise _Bad(
+                    f"wedges {a.index} and {b.index} are out of order or overlap (wedge "
+                    f"{b.index} must lie below azimuth {a.theta_min_rad:g})"
+                )
         c = d.get("ceiling")
         ceiling = None
         if c is not None:

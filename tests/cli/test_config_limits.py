@@ -130,6 +130,14 @@ def _with(path: tuple, value) -> dict:
         (("ceiling", "height_m"), -2.5, "ceiling.height_m must lie in"),
         (("wedges", 0, "theta_min_rad"), 3.12, "theta_min_rad 3.12 must be below"),
         (("settings",), [1, 2], "settings must be an object"),
+        (
+            ("wedges",),
+            [
+                {"index": 0, "theta_min_rad": 2.9, "theta_max_rad": 3.0},
+                {"index": 1, "theta_min_rad": 3.0, "theta_max_rad": 3.1},
+            ],
+            "out of order",
+        ),
         (("diagnostics",), {"x": [[[[[[[[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]]]]]]]}, "nested"),
     ],
 )
