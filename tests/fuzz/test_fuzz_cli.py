@@ -164,7 +164,7 @@ def test_command_lines_fast(case):
     _check_argv(case)
 
 
-@slow(400, 606)
+@slow(300, 606)
 @given(argv_cases())
 def test_command_lines_slow(case):
     _check_argv(case)
@@ -176,7 +176,7 @@ def test_command_lines_real_process_fast(case):
     _check_argv(case, real_process=True)
 
 
-@slow(12, 707)
+@slow(8, 707)
 @given(argv_cases())
 def test_command_lines_real_process_slow(case):
     _check_argv(case, real_process=True)

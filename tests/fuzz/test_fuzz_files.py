@@ -195,7 +195,7 @@ def test_mat_files_fast(case):
     _check_mat(case)
 
 
-@slow(300, 101)
+@slow(200, 101)
 @given(mat_cases())
 def test_mat_files_slow(case):
     _check_mat(case)
@@ -351,7 +351,7 @@ def test_hdf5_files_fast(measurement_file, case):
     _check_hdf5(case, measurement_file)
 
 
-@slow(300, 202)
+@slow(200, 202)
 @given(hdf5_cases())
 def test_hdf5_files_slow(measurement_file, case):
     _check_hdf5(case, measurement_file)

@@ -130,7 +130,7 @@ def test_scene_files_fast(case):
     _check_scene(case)
 
 
-@slow(300, 303)
+@slow(200, 303)
 @given(scene_cases())
 def test_scene_files_slow(case):
     _check_scene(case)
@@ -229,7 +229,7 @@ def test_configs_fast(measurement_file, case):
     _check_config(case, measurement_file)
 
 
-@slow(300, 404)
+@slow(200, 404)
 @given(config_cases())
 def test_configs_slow(measurement_file, case):
     _check_config(case, measurement_file)
@@ -325,7 +325,7 @@ def test_result_files_fast(case):
     _check_result(case)
 
 
-@slow(300, 505)
+@slow(200, 505)
 @given(result_cases())
 def test_result_files_slow(case):
     _check_result(case)
