@@ -239,3 +239,11 @@ def test_short_repr_is_bounded():
     value = {"k": [list(range(10**5))] * 10}
     assert len(short_repr(value)) <= 80
     assert len(short_repr("x" * 10**6)) <= 80
+
+
+def test_deep_yaml_brackets_are_refused_before_parsing():
+    # PyYAML's scanner is quadratic in the bracket depth: 50 000 levels took minutes
+    start = time.perf_counter()
+    with pytest.raises(ErtiError, match="brackets nested 50000 levels deep"):
+        parse_yaml("x: " + "[" * 50_000 + "]" * 50_000, "deep.yaml")
+    assert time.perf_counter() - start < 5

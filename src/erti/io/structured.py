@@ -3,7 +3,9 @@
 The standard parsers accept what erti must refuse, or fail in ways that are not one
 line:
 
-* YAML: duplicate keys (the last silently wins) are refused; a document whose aliases
+* YAML: brackets nested more than :data:`MAX_FLOW_DEPTH` levels (PyYAML's scanner is
+  quadratic in that depth: a 100 kB line of ``[`` would take minutes) are refused
+  before parsing; duplicate keys (the last silently wins) are refused; a document whose aliases
   expand to more than :data:`MAX_DOCUMENT_NODES` nodes (an "alias bomb": 366 bytes can
   stand for 10^9 values) is refused before it is walked;
 * all three: nesting deeper than the parser's recursion (``RecursionError``) and
@@ -29,6 +31,21 @@ __all__ = ["MAX_DOCUMENT_NODES", "parse_json", "parse_toml", "parse_yaml"]
 MAX_DOCUMENT_NODES = 1_000_000
 
 _MERGE_TAG = "tag:yaml.org,2002:merge"
+
+#: Deepest nesting of YAML flow collections (``[...]``, ``{...}``) accepted. PyYAML's
+#: scanner takes time quadratic in this depth (3000 levels: 2.6 s; 50 000: minutes).
+MAX_FLOW_DEPTH = 100
+
+
+def _flow_depth(text: str) -> int:
+    """Deepest nesting of ``[``/``{`` in ``text`` (brackets inside quotes counted too)."""
+    import numpy as np
+
+    data = np.frombuffer(text.encode("utf-8", errors="replace"), dtype=np.uint8)
+    step = np.zeros(data.size, dtype=np.int64)
+    step[(data == ord("[")) | (data == ord("{"))] = 1
+    step[(data == ord("]")) | (data == ord("}"))] = -1
+    return int(np.cumsum(step).max(initial=0))
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -81,6 +98,12 @@ def parse_yaml(text: str, source: str) -> Any:
         ``"<source>: malformed YAML: <problem> (line L, column C)"``, duplicate keys,
         too many values, or too deeply nested.
     """
+    depth = _flow_depth(text)
+    if depth > MAX_FLOW_DEPTH:
+        raise ErtiError(
+            f"{source}: malformed YAML: brackets nested {depth} levels deep "
+            f"(at most {MAX_FLOW_DEPTH})"
+        )
     loader = _StrictLoader(text)
     try:
         node = loader.get_single_node()
