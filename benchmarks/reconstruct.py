@@ -113,87 +113,36 @@ def _reference_time(data_dir: Path) -> None:
 
 
 def _profile(meas, settings) -> None:
-    """Time the pipeline's stages from outside, one chain serially per level."""
-    import numpy as np
+    """Time the pipeline's stages with its public functions, one chain serially."""
+    from erti.inference.assemble import assemble, summarise_fine_level
+    from erti.inference.levels import ChainJob, prepare_levels, run_chains
 
-    from erti.inference import run as pipeline
-    from erti.inference.init import prepare_level
-    from erti.inference.sampler import run_chain
-    from erti.inference.summary import facet_statistics, postprocess_map
-    from erti.preprocess import detect_corrupted_first_wedge, difference, rebin_time
-
-    try:
-        moves_of = pipeline._moves
-        initial_state = pipeline._initial_state
-        seed_fine = pipeline._seed_fine
-    except AttributeError as exc:
-        print(f"profile:  skipped, erti.inference.run changed ({exc})")
-        return
     s = settings
-    rows: list[tuple[str, float]] = []
-
     t = time.perf_counter()
-    sig = difference(rebin_time(meas, s.time_rebin) if s.time_rebin > 1 else meas)
-    if s.drop_corrupted_first_wedge and detect_corrupted_first_wedge(sig):
-        meas = meas.replace(counts=meas.counts[1:], spot_angles_rad=meas.spot_angles_rad[1:])
-    rows.append(("first-wedge check", time.perf_counter() - t))
-
+    prepared = prepare_levels(meas, s)
+    rows: list[tuple[str, float]] = [
+        ("initialisation (prepare_levels: gate, ceiling fit, matched filter)", prepared.seconds)
+    ]
     t = time.perf_counter()
-    coarse = prepare_level(meas, s, spot_factor=2)
-    rows.append(
-        (
-            "init coarse level (prepare_level: gate, ceiling fit, matched filter)",
-            time.perf_counter() - t,
-        )
-    )
-    t = time.perf_counter()
-    fine = prepare_level(
-        meas,
-        s,
-        gain=coarse[0].gain / 2.0,
-        ceiling=(coarse[1].ceiling_height_m, coarse[1].ceiling_albedo),
-    )
-    rows.append(("init fine level (prepare_level, ceiling reused)", time.perf_counter() - t))
-
-    rng = np.random.default_rng(np.random.SeedSequence(0).spawn(1)[0])
-    state, prev_post, res, post = None, None, None, None
-    for name, (data, guess) in (("coarse", coarse), ("fine", fine)):
-        t = time.perf_counter()
-        post = pipeline.build_posterior(data, s)
-        moves, weights = moves_of(post, s)
-        state = initial_state(post, guess) if state is None else seed_fine(prev_post, state, post)
-        t_build = time.perf_counter() - t
+    outputs = run_chains(ChainJob(s, prepared.levels), 0, num_chains=1, workers=1)
+    t_chain = time.perf_counter() - t
+    for i, (data, _) in enumerate(prepared.levels):
         num_moves = s.iterations * data.num_wedges
-        t = time.perf_counter()
-        res = run_chain(
-            post,
-            state,
-            moves,
-            weights,
-            num_moves,
-            rng,
-            burn_in=int(s.burn_in_fraction * num_moves),
-            thin=s.thin * data.num_wedges,
-        )
-        t_run = time.perf_counter() - t
-        rows.append((f"{name} level: posterior + start state", t_build))
+        sec = outputs[0].seconds[i]
         rows.append(
             (
-                f"{name} level: sampling, one chain, {num_moves} moves "
-                f"({num_moves / t_run:,.0f} moves/s)",
-                t_run,
+                f"level {i} ({data.num_wedges} wedges): sampling, one chain, {num_moves} moves "
+                f"({num_moves / sec:,.0f} moves/s)",
+                sec,
             )
         )
-        state, prev_post = res.map_state, post
-
     t = time.perf_counter()
-    best = postprocess_map(
-        res.map_state, post, min_height_m=s.min_height_m, min_delta_loglik=s.min_delta_loglik
+    summary = summarise_fine_level(prepared, outputs, s)
+    assemble(meas, prepared, outputs, s, seed=0, runtime_s=0.0, summary=summary)
+    rows.append(("summary (MAP post-processing, posterior statistics)", time.perf_counter() - t))
+    rows.append(
+        ("chain overhead (building posteriors and moves)", t_chain - sum(outputs[0].seconds))
     )
-    rows.append(("MAP post-processing", time.perf_counter() - t))
-    t = time.perf_counter()
-    facet_statistics(best, post, [res], match_radius_m=s.match_radius_m)
-    rows.append(("posterior statistics (one chain's samples)", time.perf_counter() - t))
 
     total = sum(r[1] for r in rows)
     print("profile:  one chain, stages run serially (the pipeline runs the chains in parallel)")

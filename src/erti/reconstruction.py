@@ -41,6 +41,7 @@ __all__ = [
     "FRAME_DESCRIPTION",
     "CeilingEstimate",
     "FacetEstimate",
+    "ModelInfo",
     "Reconstruction",
     "WedgeInfo",
     "load_reconstruction",
@@ -104,6 +105,11 @@ class FacetEstimate:
     map : dict
         The same four quantities in the MAP sample (the highest-posterior configuration
         after burn-in, which decides which facets exist).
+    diagnostics : dict
+        Chain diagnostics of the facet's ``distance_m`` and ``height_m`` over the matched
+        samples: ``{"rhat": {...}, "ess_bulk": {...}, "ess_tail": {...}}`` (rank-normalised
+        split R-hat and effective sample sizes, Vehtari et al. 2021; ``None`` where not
+        computable). The ESS says how many independent draws the ``std`` rests on.
     """
 
     wedge: int
@@ -116,6 +122,78 @@ class FacetEstimate:
     existence_probability: float = 1.0
     std: dict[str, float] = field(default_factory=lambda: dict.fromkeys(_STD_KEYS, 0.0))
     map: dict[str, float] = field(default_factory=dict)
+    diagnostics: dict[str, dict[str, float | None]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """The forward model and data scale a reconstruction was made with (``model`` in JSON).
+
+    Attributes
+    ----------
+    gain : float or None
+        Data scale: expected counts per unit transient (albedos are relative to it).
+    bin_width_s, first_bin_s : float or None
+        The analysis time axis.
+    time_rebin : int or None
+        Histogram bins summed into one analysis bin.
+    width_factor : float or None
+        Model wedge width over the geometric one.
+    irf_fwhm_s : float or None
+        Gaussian IRF FWHM used when the measurement carries none.
+    irf_from_measurement : bool or None
+        Whether the measurement's own IRF was used.
+    min_range_m, range_step_m : float or None
+        The facet range grid.
+    likelihood : str or None
+    spots_left_out : tuple of int
+        Spots left out of the measurement (a corrupted first wedge).
+    extra : dict
+        Other keys of the JSON object (kept as read, written back unchanged).
+    """
+
+    gain: float | None = None
+    bin_width_s: float | None = None
+    first_bin_s: float | None = None
+    time_rebin: int | None = None
+    width_factor: float | None = None
+    irf_fwhm_s: float | None = None
+    irf_from_measurement: bool | None = None
+    min_range_m: float | None = None
+    range_step_m: float | None = None
+    likelihood: str | None = None
+    spots_left_out: tuple[int, ...] = ()
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (``extra`` keys included)."""
+        d: dict[str, Any] = dict(self.extra)
+        for name in _MODEL_KEYS:
+            d[name] = getattr(self, name)
+        d["spots_left_out"] = list(self.spots_left_out)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> ModelInfo:
+        """From the JSON object; missing keys are ``None``, unknown ones go to ``extra``."""
+        d = dict(d or {})
+        known = {k: d.pop(k) for k in _MODEL_KEYS if k in d}
+        left = tuple(int(i) for i in d.pop("spots_left_out", None) or ())
+        return cls(**known, spots_left_out=left, extra=d)
+
+
+_MODEL_KEYS = (
+    "gain",
+    "bin_width_s",
+    "first_bin_s",
+    "time_rebin",
+    "width_factor",
+    "irf_fwhm_s",
+    "irf_from_measurement",
+    "min_range_m",
+    "range_step_m",
+    "likelihood",
+)
 
 
 @dataclass(frozen=True)
@@ -130,6 +208,14 @@ class Reconstruction:
     settings: dict[str, Any] = field(default_factory=dict)
     model: dict[str, Any] = field(default_factory=dict)
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    #: Wall-time split of the run that made it (s; ``initialisation_s``, ``sampling_s``,
+    #: ``levels_s``, ``summary_s``). Not written to JSON: it differs from run to run.
+    timing: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def model_info(self) -> ModelInfo:
+        """``model`` as a typed record."""
+        return ModelInfo.from_dict(self.model)
 
     # --- JSON ---------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -167,6 +253,7 @@ class Reconstruction:
                     "existence_probability": f.existence_probability,
                     "std": {k: f.std.get(k, 0.0) for k in _STD_KEYS},
                     "map": {k: f.map[k] for k in _STD_KEYS if k in f.map},
+                    **({"diagnostics": _json_safe(f.diagnostics)} if f.diagnostics else {}),
                 }
                 for f in self.facets
             ],
@@ -216,6 +303,7 @@ class Reconstruction:
                     existence_probability=_finite(f.get("existence_probability", 1.0)),
                     std={k: _finite(f.get("std", {}).get(k, 0.0)) for k in _STD_KEYS},
                     map={k: _finite(v) for k, v in (f.get("map") or {}).items() if k in _STD_KEYS},
+                    diagnostics=_facet_diagnostics(f.get("diagnostics")),
                 )
                 for f in d["facets"]
             )
@@ -260,6 +348,18 @@ def _json_safe(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def _facet_diagnostics(d: Any) -> dict[str, dict[str, float | None]]:
+    """A facet's ``diagnostics`` object: ``{statistic: {quantity: number or None}}``."""
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise TypeError("facet diagnostics must be an object")
+    return {
+        str(name): {str(q): None if v is None else float(v) for q, v in dict(values).items()}
+        for name, values in d.items()
+    }
 
 
 def _finite(value: Any) -> float:

@@ -5,7 +5,9 @@ distribution is compared with the exact one from enumerating all 36^3 configurat
 a 3-wedge x 10-cell grid, the marks with direct ancestral simulation of the Gaussian
 Markov chain, the ceiling with its Gamma prior. Monte Carlo errors are estimated by
 batch means. A negative control (a birth move whose ratio is off by log 1.5) must fail
-the same test.
+the same test. The moves are the registered kernel moves
+(:data:`erti.inference.moves.MOVES`), run by both the Python and the compiled loop
+(``tests/inference/test_sampler.py`` checks that both give the same trace).
 """
 
 from __future__ import annotations
@@ -119,28 +121,6 @@ def test_sampler_recovers_the_prior(reference, compiled):
         res.trace_ceiling[::10, 0], "gamma", args=(CEILING_PRIOR[0], 0, CEILING_PRIOR[1])
     )
     assert ks.pvalue > 1e-4, ks
-
-
-def test_compiled_and_python_loops_are_the_same_chain():
-    """Both drivers call the same kernels with the same random stream: same chain."""
-    post = tiny_posterior()
-    moves, weights = default_moves(post)
-    a, b = (
-        run_chain(
-            post,
-            post.empty_state(3.0, 2.0),
-            moves,
-            weights,
-            3000,
-            np.random.default_rng(3),
-            burn_in=100,
-            thin=50,
-            compiled=compiled,
-        )
-        for compiled in (False, True)
-    )
-    assert a.acceptance == b.acceptance
-    assert a.map_log_posterior == pytest.approx(b.map_log_posterior, rel=1e-12)
 
 
 class _WrongBirth(BirthDeath):

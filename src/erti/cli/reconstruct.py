@@ -133,7 +133,9 @@ def run(args: argparse.Namespace) -> int:
 def _summary(result, output: Path, args) -> None:
     c = result.ceiling
     rhat = result.diagnostics.get("rhat", {})
-    worst = max((v for v in rhat.values() if v == v), default=float("nan"))
+    worst = max((v for v in rhat.values() if v is not None and v == v), default=float("nan"))
+    ess = result.diagnostics.get("ess_bulk", {})
+    least = min((v for v in ess.values() if v is not None and v == v), default=float("nan"))
     sure = sum(1 for f in result.facets if f.existence_probability >= 0.9)
     print(f"input:    {result.input}  ({len(result.wedges)} wedges)")
     print(f"facets:   {len(result.facets)} ({sure} with existence probability >= 0.9)")
@@ -143,8 +145,11 @@ def _summary(result, output: Path, args) -> None:
         f"runtime:  {result.runtime_s:.1f} s, {result.settings.get('chains')} chains x "
         f"{result.settings.get('iterations')} moves per wedge per level"
     )
-    agree = "good" if worst < 1.1 else ("fair" if worst < 1.3 else "poor")
-    print(f"chains:   max split R-hat {worst:.2f} ({agree} agreement)")
+    agree = "good" if worst <= 1.05 else ("fair" if worst < 1.3 else "poor")
+    print(
+        f"chains:   max R-hat {worst:.2f} ({agree} agreement), min bulk ESS {least:.0f} "
+        "(facet count, ceiling, log posterior; rank-normalised, Vehtari et al. 2021)"
+    )
     print(f"output:   {output}")
     if args.samples:
         print(f"samples:  {args.samples}")

@@ -1,57 +1,141 @@
-"""The sampler's inner loop compiled with numba: the same moves, the same acceptance.
+"""The sampler's accept rule and its compiled inner loop.
 
-:func:`erti.inference.sampler.run_chain` drives any :class:`~erti.inference.moves.Move`
-objects from Python. For the built-in moves and the Gaussian likelihood this module runs
-the identical algorithm without leaving compiled code: it calls the very proposal
-kernels the move classes wrap (:mod:`erti.inference.moves._kernels`), the prior's local
-terms and the forward model, and accepts with the same Metropolis-Hastings-Green rule.
-Randomness comes from the caller's ``numpy.random.Generator`` (numba draws from its bit
-generator), so a seed gives the same chain on every run. The prior-recovery test runs
-both drivers.
+:func:`accept_wedge`, :func:`accept_ceiling`, :func:`track_map` and :func:`select_move`
+are the one implementation of the Metropolis-Hastings-Green step (Green 1995) that
+both drivers of :func:`erti.inference.sampler.run_chain` call: the Python loop (any
+:class:`~erti.inference.moves.Move`, any likelihood) calls them once per move from
+Python; :func:`run_segment` (built-in kernel moves, Gaussian likelihood) calls them
+without leaving compiled code. Randomness comes from the caller's
+``numpy.random.Generator`` (numba draws from its bit generator), so one seed gives the
+same chain in both drivers; a test compares their whole traces.
+
+The acceptance probability of a proposal ``x -> x'`` at inverse temperature ``beta``
+(``beta = 1``: the posterior; ``beta < 1``: a tempered replica, see
+:mod:`erti.inference.tempering`) is
+
+    min(1, exp([log p(x') - log p(x)] + beta [log L(x') - log L(x)] + log_ratio))
+
+with ``log p`` the prior (facets and ceiling), ``log L`` the likelihood and
+``log_ratio`` the move's proposal ratio with its Jacobian. The state's log posterior
+(``scalars[3]``) is always the untempered ``log p + log L``.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
+from numba import literal_unroll
 
-from erti.inference.moves._kernels import (
-    NOT_APPLICABLE,
-    birth_death_kernel,
-    ceiling_kernel,
-    dilate_erode_kernel,
-    mark_kernel,
-    shift_kernel,
-)
+from erti.inference.moves.base import CEILING, NOT_APPLICABLE, propose_kernel
 from erti.inference.posterior import wedge_loglik_compiled
-from erti.inference.prior import _local
+from erti.inference.prior import _local, ceiling_log_prior
 
-__all__ = ["run_segment"]
+__all__ = [
+    "LoopWork",
+    "accept_ceiling",
+    "accept_wedge",
+    "make_loop_work",
+    "run_segment",
+    "run_segment_uncached",
+    "select_move",
+    "track_map",
+]
+
+
+class LoopWork(NamedTuple):
+    """Work arrays of the compiled loop (allocated once per chain)."""
+
+    phys: np.ndarray
+    model: np.ndarray
+    work: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    buf: np.ndarray
+    ll_all: np.ndarray
+
+
+def make_loop_work(num_wedges: int, capacity: int, num_bins: int) -> LoopWork:
+    """:class:`LoopWork` for ``num_wedges`` wedges of ``capacity`` facets, ``num_bins`` bins."""
+    from erti.forward import work_size
+
+    K = capacity
+    return LoopWork(
+        np.zeros((K + 1, 4)),
+        np.zeros(num_bins),
+        np.zeros(work_size(num_bins, K + 1)),
+        np.zeros(3 * K + 6, np.int64),
+        np.zeros(3 * K + 6, np.int64),
+        np.zeros(3),
+        np.zeros(num_wedges),
+    )
 
 
 @numba.njit(cache=True)
-def _gamma_logpdf(x, shape, scale):
-    if x <= 0.0:
-        return -np.inf
-    return (shape - 1.0) * math.log(x) - x / scale - math.lgamma(shape) - shape * math.log(scale)
+def select_move(move_cum, u):
+    """Index of the move drawn by the uniform ``u`` from the cumulative weights."""
+    j = 0
+    last = move_cum.shape[0] - 1
+    while j < last and u > move_cum[j]:
+        j += 1
+    return j
 
 
 @numba.njit(cache=True)
-def _loglik(rows, nk, k, ceil_h, ceil_a, d, phi_max, use_lik, phys, model, work):
+def accept_wedge(F, n, loglik, scalars, k, rows, m, d_prior, ll, log_ratio, beta, rng):
+    """Accept or reject new rows ``rows[:m]`` of wedge ``k``; apply them if accepted.
+
+    ``d_prior`` is the change of the log prior, ``ll`` the wedge's new log-likelihood.
+    Draws one uniform. Returns whether the proposal was accepted.
+    """
+    d_lik = ll - loglik[k]
+    if math.log(rng.random() + 1e-300) < d_prior + beta * d_lik + log_ratio:
+        for i in range(m):
+            F[k, i] = rows[i]
+        n[k] = m
+        loglik[k] = ll
+        scalars[2] += d_prior
+        scalars[3] += d_prior + d_lik
+        return True
+    return False
+
+
+@numba.njit(cache=True)
+def accept_ceiling(loglik, scalars, height_m, albedo, d_prior, ll_all, log_ratio, beta, rng):
+    """Accept or reject a new ceiling with every wedge's new log-likelihood ``ll_all``."""
+    d_lik = 0.0
+    for k in range(loglik.shape[0]):
+        d_lik += ll_all[k] - loglik[k]
+    if math.log(rng.random() + 1e-300) < d_prior + beta * d_lik + log_ratio:
+        scalars[0] = height_m
+        scalars[1] = albedo
+        for k in range(loglik.shape[0]):
+            loglik[k] = ll_all[k]
+        scalars[3] += d_prior + d_lik
+        return True
+    return False
+
+
+@numba.njit(cache=True)
+def track_map(F, n, loglik, scalars, map_F, map_n, map_loglik, map_scalars):
+    """Copy the state into the MAP arrays if its log posterior is the highest yet."""
+    if scalars[3] > map_scalars[3]:
+        map_F[:] = F
+        map_n[:] = n
+        map_loglik[:] = loglik
+        map_scalars[:] = scalars
+
+
+@numba.njit(cache=True)
+def _loglik(rows, nk, k, ceil_h, ceil_a, d, phi_max, use_lik, w):
     if not use_lik:
         return 0.0
-    return wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, work)
+    return wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, w.phys, w.model, w.work)
 
 
-@numba.njit(cache=True)
-def _local_prior(F, n, rows, nk, k, p, lo, hi, buf):
-    return _local(F, n, rows, nk, k, p, lo, hi, buf)
-
-
-@numba.njit(cache=True)
-def run_segment(
+def _run_segment(
     F,
     n,
     loglik,
@@ -60,18 +144,18 @@ def run_segment(
     map_n,
     map_loglik,
     map_scalars,
-    d,
-    p,
-    cdf,
+    ctx,
+    move_params,
     move_cum,
-    move_args,
     ceiling_prior,
     num_moves,
-    track_map,
+    track,
     use_lik,
+    beta,
     rng,
     accept,
-    work_len,
+    scratch,
+    w,
 ):
     """Run ``num_moves`` moves in place on the state ``(F, n, loglik, scalars)``.
 
@@ -81,104 +165,74 @@ def run_segment(
     scalars : float64 (4,)
         ``[ceiling_height_m, ceiling_albedo, log_prior, log_posterior]``, updated.
     map_F, map_n, map_loglik, map_scalars :
-        The best state seen while ``track_map`` (``map_scalars[3]`` its log posterior).
-    d : LevelData
-    p : PriorParams
-    cdf : float64 (L, G)
-        Cumulative birth-range distribution.
-    move_cum : float64 (5,)
-        Cumulative move probabilities in the order birth_death, dilate_erode, shift,
-        mark, ceiling.
-    move_args : float64 (5,)
-        ``[dilate offset D (cells), shift std (cells), mark step, flip probability,
-        ceiling step]``.
-    ceiling_prior : float64 (4,)
-        Gamma shape and scale of the ceiling height and albedo.
-    accept : int64 (10, 2)
-        Accepted / proposed counts per kind, updated.
-    work_len : int
-        Scratch length for the forward model (``erti.forward.work_size(T, K + 1)``).
+        The best state seen after a move while ``track`` (``map_scalars[3]`` its log
+        posterior), updated.
+    ctx : KernelContext
+        The level's data and prior.
+    move_params : tuple
+        The ``params`` of each move (NamedTuples of registered kernel moves).
+    move_cum : float64 (M,)
+        Cumulative move probabilities, in the order of ``move_params``.
+    ceiling_prior : CeilingPrior
+    num_moves : int
+    track : bool
+        Track the MAP after every move.
+    use_lik : bool
+        ``False`` samples the prior.
+    beta : float
+        Inverse temperature of the likelihood (1 = the posterior).
+    rng : numpy.random.Generator
+    accept : int64 (M, max kinds, 2)
+        Accepted / proposed counts per move and kind, updated.
+    scratch : Scratch
+        The kernels' work arrays.
+    w : LoopWork
+        The loop's work arrays.
     """
+    d, p = ctx.data, ctx.prior
     L = n.shape[0]
     K = F.shape[1]
-    out = np.zeros((K + 1, 4))
-    tmpF = np.zeros_like(F)
-    tmpn = np.zeros_like(n)
-    phys = np.zeros((K + 1, 4))
-    model = np.zeros(d.y.shape[1])
-    work = np.zeros(work_len)
-    lo = np.zeros(3 * K + 6, np.int64)
-    hi = np.zeros(3 * K + 6, np.int64)
-    buf = np.zeros(3)
-    b1 = np.zeros(3)
-    b2 = np.zeros(3)
-    ll_all = np.zeros(L)
-    D = int(move_args[0])
-    G = d.num_cells
     phi_max = p.orientation_max_rad
+    out = scratch.out
     for _ in range(num_moves):
-        u = rng.random()
-        j = 0
-        while j < 4 and u > move_cum[j]:
-            j += 1
-        if j == 0:
-            k, m, lr, kind = birth_death_kernel(
-                F, n, p, d.log_candidates, cdf, rng, out, buf, b1, b2
-            )
-        elif j == 1:
-            k, m, lr, kind = dilate_erode_kernel(
-                F, n, p, D, p.mark_step_std, G, rng, out, tmpF, tmpn
-            )
-        elif j == 2:
-            k, m, lr, kind = shift_kernel(F, n, move_args[1], G, rng, out)
-        elif j == 3:
-            k, m, lr, kind = mark_kernel(F, n, move_args[2], move_args[3], rng, out)
-        else:
-            k, m, lr, kind = ceiling_kernel(scalars[0], scalars[1], move_args[4], rng, out)
-        if k == NOT_APPLICABLE:
-            continue
-        accept[kind, 1] += 1
-        if k == -1:
+        j = select_move(move_cum, rng.random())
+        k = NOT_APPLICABLE
+        m = 0
+        lr = 0.0
+        kind = 0
+        i = 0
+        for params in literal_unroll(move_params):
+            if i == j:
+                k, m, lr, kind = propose_kernel(params, F, n, scalars, ctx, rng, scratch)
+            i += 1
+        if k == CEILING:
+            accept[j, kind, 1] += 1
             h = out[0, 0]
             a = out[0, 1]
-            dp = (
-                _gamma_logpdf(h, ceiling_prior[0], ceiling_prior[1])
-                + _gamma_logpdf(a, ceiling_prior[2], ceiling_prior[3])
-                - _gamma_logpdf(scalars[0], ceiling_prior[0], ceiling_prior[1])
-                - _gamma_logpdf(scalars[1], ceiling_prior[2], ceiling_prior[3])
+            dp = ceiling_log_prior(h, a, ceiling_prior) - ceiling_log_prior(
+                scalars[0], scalars[1], ceiling_prior
             )
-            if dp == -np.inf:
-                continue
-            dl = 0.0
-            for kk in range(L):
-                ll_all[kk] = _loglik(F[kk], n[kk], kk, h, a, d, phi_max, use_lik, phys, model, work)
-                dl += ll_all[kk] - loglik[kk]
-            if math.log(rng.random() + 1e-300) < dp + dl + lr:
-                scalars[0] = h
-                scalars[1] = a
+            if dp > -np.inf:
                 for kk in range(L):
-                    loglik[kk] = ll_all[kk]
-                scalars[3] += dp + dl
-                accept[kind, 0] += 1
-        else:
-            if m > K:
-                continue
-            new = _local_prior(F, n, out, m, k, p, lo, hi, buf)
-            if new == -np.inf:
-                continue
-            old = _local_prior(F, n, F[k], n[k], k, p, lo, hi, buf)
-            ll = _loglik(out, m, k, scalars[0], scalars[1], d, phi_max, use_lik, phys, model, work)
-            dlt = new - old + ll - loglik[k]
-            if math.log(rng.random() + 1e-300) < dlt + lr:
-                for i in range(m):
-                    F[k, i] = out[i]
-                n[k] = m
-                loglik[k] = ll
-                scalars[2] += new - old
-                scalars[3] += dlt
-                accept[kind, 0] += 1
-        if track_map and scalars[3] > map_scalars[3]:
-            map_F[:] = F
-            map_n[:] = n
-            map_loglik[:] = loglik
-            map_scalars[:] = scalars
+                    w.ll_all[kk] = _loglik(F[kk], n[kk], kk, h, a, d, phi_max, use_lik, w)
+                if accept_ceiling(loglik, scalars, h, a, dp, w.ll_all, lr, beta, rng):
+                    accept[j, kind, 0] += 1
+        elif k != NOT_APPLICABLE:
+            accept[j, kind, 1] += 1
+            if m <= K:
+                new = _local(F, n, out, m, k, p, w.lo, w.hi, w.buf)
+                if new > -np.inf:
+                    old = _local(F, n, F[k], n[k], k, p, w.lo, w.hi, w.buf)
+                    ll = _loglik(out, m, k, scalars[0], scalars[1], d, phi_max, use_lik, w)
+                    if accept_wedge(F, n, loglik, scalars, k, out, m, new - old, ll, lr, beta, rng):
+                        accept[j, kind, 0] += 1
+        if track:
+            track_map(F, n, loglik, scalars, map_F, map_n, map_loglik, map_scalars)
+
+
+#: The compiled loop, cached on disk: for moves defined in this package only (a cache
+#: entry for a move defined elsewhere would make the cache unreadable where that
+#: module cannot be imported).
+run_segment = numba.njit(cache=True)(_run_segment)
+#: The same loop, not cached: for kernel moves defined outside the package.
+run_segment_uncached = numba.njit(cache=False)(_run_segment)

@@ -26,8 +26,16 @@ import numpy as np
 from scipy import special
 
 from erti.forward import model_into, model_loglik, work_size
-from erti.inference.prior import PriorParams, _local, full_log_prior
+from erti.inference.prior import (
+    CeilingPrior,
+    PriorParams,
+    _local,
+    ceiling_log_prior,
+    full_log_prior,
+)
 from erti.inference.state import State
+from erti.inference.transforms import RangeGrid
+from erti.inference.transforms import to_physical as to_physical  # also importable from here
 
 __all__ = ["LevelData", "Posterior"]
 
@@ -91,23 +99,6 @@ class LevelData(NamedTuple):
     def num_bins(self) -> int:
         """``T``."""
         return int(self.y.shape[1])
-
-
-@numba.njit(cache=True)
-def to_physical(rows, nk, ceil_h, r0, step, phi_max, out):
-    """Transformed rows ``[t, a, h, o]`` to forward-model rows (``out``, shape (>= nk, 4)).
-
-    ``distance = r0 + t step``, ``height = min(exp(h), ceiling)`` (erti-model.md section 5:
-    heights capped at the ceiling), ``albedo = exp(a)``, ``phi = phi_max tanh(o)``.
-    """
-    for i in range(nk):
-        out[i, 0] = r0 + rows[i, 0] * step
-        h = math.exp(rows[i, 2])
-        if ceil_h > 0.0 and h > ceil_h:
-            h = ceil_h
-        out[i, 1] = h
-        out[i, 2] = math.exp(rows[i, 1])
-        out[i, 3] = phi_max * math.tanh(rows[i, 3])
 
 
 @numba.njit(cache=True)
@@ -201,12 +192,6 @@ def log_bessel_i(order: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _gamma_logpdf(x: float, shape: float, scale: float) -> float:
-    if x <= 0:
-        return -math.inf
-    return (shape - 1) * math.log(x) - x / scale - math.lgamma(shape) - shape * math.log(scale)
-
-
 class Posterior:
     """Log posterior of facet configurations and ceiling for one resolution level.
 
@@ -215,7 +200,7 @@ class Posterior:
     data : LevelData
     prior : PriorParams
     orientation_max_rad : float
-    ceiling_prior : tuple of 4 floats
+    ceiling_prior : CeilingPrior or tuple of 4 floats
         Gamma (shape, scale) of the ceiling height and of its albedo.
     likelihood : {"gaussian", "skellam"}
     use_likelihood : bool
@@ -229,14 +214,14 @@ class Posterior:
         data: LevelData,
         prior: PriorParams,
         *,
-        ceiling_prior: tuple[float, float, float, float] = (4.0, 1.0, 2.0, 1.0),
+        ceiling_prior: CeilingPrior | tuple[float, float, float, float] = (4.0, 1.0, 2.0, 1.0),
         likelihood: str = "gaussian",
         use_likelihood: bool = True,
         capacity: int = 16,
     ) -> None:
         self.data = data
         self.prior = prior
-        self.ceiling_prior = ceiling_prior
+        self.ceiling_prior = CeilingPrior(*(float(v) for v in ceiling_prior))
         self.likelihood = likelihood
         self.use_likelihood = use_likelihood
         self.capacity = int(capacity)
@@ -317,11 +302,19 @@ class Posterior:
         lp = -(mu_u + mu_l) + 0.5 * y * np.log(mu_u / mu_l) + log_bessel_i(np.abs(y), x)
         return float(np.sum(lp))
 
+    @property
+    def grid(self) -> RangeGrid:
+        """The level's range grid and orientation bound (:mod:`erti.inference.transforms`)."""
+        return RangeGrid(
+            float(self.data.min_range_m),
+            float(self.data.range_step_m),
+            float(self.prior.orientation_max_rad),
+        )
+
     # --- prior ----------------------------------------------------------------------
     def ceiling_log_prior(self, height_m: float, albedo: float) -> float:
         """Gamma log priors of the ceiling height and albedo."""
-        kh, sh, ka, sa = self.ceiling_prior
-        return _gamma_logpdf(height_m, kh, sh) + _gamma_logpdf(albedo, ka, sa)
+        return float(ceiling_log_prior(float(height_m), float(albedo), self.ceiling_prior))
 
     def log_posterior(self, state: State) -> float:
         """Unnormalised log posterior of a state (from its cached terms)."""

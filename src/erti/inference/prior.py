@@ -44,7 +44,17 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["PriorParams", "full_log_prior", "local_log_prior", "mark_parent_mean"]
+from erti.inference.transforms import clamp_orientation, o_from_orientation
+
+__all__ = [
+    "CeilingPrior",
+    "PriorParams",
+    "ceiling_log_prior",
+    "full_log_prior",
+    "gamma_logpdf",
+    "local_log_prior",
+    "mark_parent_mean",
+]
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -144,14 +154,7 @@ def _row_cover(F, n, Fk, nk, k, row, w, G, lo, hi):
 @numba.njit(cache=True)
 def _carry_orientation(o_parent, from_bisector, to_bisector, phi_max):
     """Transformed orientation of a parent, carried to another wedge's bisector."""
-    phi = phi_max * math.tanh(o_parent) + from_bisector - to_bisector
-    lim = 0.999 * phi_max
-    if phi > lim:
-        phi = lim
-    elif phi < -lim:
-        phi = -lim
-    x = phi / phi_max
-    return 0.5 * math.log((1.0 + x) / (1.0 - x))
+    return o_from_orientation(phi_max * math.tanh(o_parent) + from_bisector - to_bisector, phi_max)
 
 
 @numba.njit(cache=True)
@@ -161,7 +164,8 @@ def _implied_orientation(t_parent, t_child, b_parent, b_child, p):
     The facets' nearest points are placed at their wedges' bisectors, ``P`` at
     ``(range_p, b_parent)`` and ``C`` at ``(range_c, b_child)``; the wall through them has the
     normal perpendicular to ``C - P`` pointing away from the origin, at azimuth ``psi``; the
-    child's orientation is ``psi - b_child``, limited to ``0.999 * orientation_max_rad``.
+    child's orientation is ``psi - b_child``, clamped (:func:`erti.inference.transforms.
+    clamp_orientation`).
     """
     rp = p.min_range_m + t_parent * p.range_step_m
     rc = p.min_range_m + t_child * p.range_step_m
@@ -173,8 +177,7 @@ def _implied_orientation(t_parent, t_child, b_parent, b_child, p):
         nx, ny = -nx, -ny
     phi = math.atan2(ny, nx) - b_child
     phi = (phi + math.pi) % (2.0 * math.pi) - math.pi
-    lim = 0.999 * p.orientation_max_rad
-    return min(max(phi, -lim), lim)
+    return clamp_orientation(phi, p.orientation_max_rad)
 
 
 @numba.njit(cache=True)
@@ -215,9 +218,7 @@ def mark_parent_mean(F, n, Fk, nk, k, wedge, t, p, out):
             s1 += h
             carried = phi_max * math.tanh(o) + bis[src] - bis[wedge]
             phi = 0.5 * (carried + _implied_orientation(tp, t, bis[src], bis[wedge], p))
-            lim = 0.999 * phi_max
-            x = min(max(phi, -lim), lim) / phi_max
-            s2 += 0.5 * math.log((1.0 + x) / (1.0 - x))
+            s2 += o_from_orientation(phi, phi_max)
             num += 1
     if num > 0:
         out[0] = s0 / num
@@ -320,3 +321,34 @@ def full_log_prior(F: np.ndarray, n: np.ndarray, p: PriorParams) -> float:
     """The whole configuration's log prior (up to the normalising constant)."""
     lo, hi, buf = _scratch(F)
     return _full(F, n, p, lo, hi, buf)
+
+
+class CeilingPrior(NamedTuple):
+    """Gamma priors of the ceiling (erti-model.md section 4).
+
+    Attributes
+    ----------
+    height_shape, height_scale_m : float
+        Gamma shape and scale (m) of the ceiling height.
+    albedo_shape, albedo_scale : float
+        Gamma shape and scale of the ceiling albedo (relative to the data scale).
+    """
+
+    height_shape: float
+    height_scale_m: float
+    albedo_shape: float
+    albedo_scale: float
+
+
+@numba.njit(cache=True)
+def gamma_logpdf(x, shape, scale):
+    """Log density of Gamma(shape, scale) at ``x`` (``-inf`` for ``x <= 0``)."""
+    if x <= 0.0:
+        return -np.inf
+    return (shape - 1.0) * math.log(x) - x / scale - math.lgamma(shape) - shape * math.log(scale)
+
+
+@numba.njit(cache=True)
+def ceiling_log_prior(height_m, albedo, cp):
+    """``log Gamma(height_m; cp.height_*) + log Gamma(albedo; cp.albedo_*)``."""
+    return gamma_logpdf(height_m, cp[0], cp[1]) + gamma_logpdf(albedo, cp[2], cp[3])

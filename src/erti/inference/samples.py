@@ -18,7 +18,7 @@ import numpy as np
 
 from erti.inference.posterior import Posterior
 from erti.inference.sampler import ChainResult
-from erti.inference.summary import physical_rows
+from erti.inference.transforms import physical_rows
 from erti.io.atomic import atomic_path
 
 __all__ = ["write_samples"]
@@ -45,7 +45,7 @@ def write_samples(
             )
             rows = []
             for s, (_, r) in enumerate(ch.samples):
-                rows.append(physical_rows(r, post, float(ch.trace_ceiling[s, 0])))
+                rows.append(physical_rows(r, post.grid, float(ch.trace_ceiling[s, 0])))
             facets = np.concatenate(rows) if rows else np.zeros((0, 4))
             g.create_dataset("offsets", data=offsets)
             g.create_dataset(

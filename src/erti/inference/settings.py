@@ -17,7 +17,10 @@ from typing import Any
 
 from erti.errors import ErtiError
 
-__all__ = ["ReconstructionSettings", "load_settings"]
+__all__ = ["MAX_CHAINS", "PRESETS", "ReconstructionSettings", "load_settings", "preset_settings"]
+
+#: Largest ``chains`` accepted.
+MAX_CHAINS = 64
 
 
 @dataclass(frozen=True)
@@ -36,8 +39,9 @@ class ReconstructionSettings:
     levels : int
         Resolution levels: 2 = coarse (adjacent spot pairs summed) then fine; 1 = fine only.
     move_weights : dict
-        Relative frequency of each move class: ``birth_death``, ``dilate_erode``,
-        ``shift``, ``mark``, ``ceiling``.
+        Relative frequency of each registered move (:data:`erti.inference.moves.MOVES`):
+        ``birth_death``, ``dilate_erode``, ``shift``, ``mark``, ``ceiling``; moves are
+        listed in this order.
     thin : int
         Keep one posterior sample every ``thin * num_wedges`` moves after burn-in.
 
@@ -102,6 +106,8 @@ class ReconstructionSettings:
         Half width of the uniform range offset of a dilate move from its parent (m).
     mark_step_std : float
         Random-walk std of a mark move in transformed units (log albedo, log height, o).
+    mark_flip_probability : float
+        Probability that a mark move flips the orientation's sign instead of a step.
     ceiling_step_std : float
         Random-walk std of log ceiling height and log albedo.
     candidate_floor : float
@@ -168,6 +174,7 @@ class ReconstructionSettings:
     shift_std_m: float = 0.02
     dilate_offset_m: float = 0.15
     mark_step_std: float = 0.15
+    mark_flip_probability: float = 0.1
     ceiling_step_std: float = 0.02
     candidate_floor: float = 0.05
 
@@ -192,7 +199,11 @@ class ReconstructionSettings:
             "an integer >= 2",
         )
         need(0 <= self.burn_in_fraction < 1, "burn_in_fraction", "in [0, 1)")
-        need(isinstance(self.chains, int) and self.chains >= 1, "chains", "an integer >= 1")
+        need(
+            isinstance(self.chains, int) and 1 <= self.chains <= MAX_CHAINS,
+            "chains",
+            f"an integer from 1 to {MAX_CHAINS}",
+        )
         need(self.levels in (1, 2), "levels", "1 or 2")
         need(isinstance(self.thin, int) and self.thin >= 1, "thin", "an integer >= 1")
         need(
@@ -236,9 +247,12 @@ class ReconstructionSettings:
         need(0 < self.orientation_max_rad < math.pi / 2, "orientation_max_rad", "in (0, pi/2)")
         need(0 < self.candidate_floor <= 1, "candidate_floor", "in (0, 1]")
         need(self.min_height_m >= 0, "min_height_m", ">= 0")
+        need(0 <= self.mark_flip_probability <= 1, "mark_flip_probability", "in [0, 1]")
         if not isinstance(self.move_weights, dict):
             raise ErtiError(f"{source}: move_weights must be a mapping")
-        allowed = {"birth_death", "dilate_erode", "shift", "mark", "ceiling"}
+        from erti.inference.moves import MOVES  # the registry of moves
+
+        allowed = set(MOVES)
         for key, value in self.move_weights.items():
             if key not in allowed:
                 raise ErtiError(
@@ -332,3 +346,26 @@ def load_settings(path: str | os.PathLike) -> ReconstructionSettings:
     else:
         raise ErtiError(f"{path}: config must be .yaml, .yml, .json or .toml")
     return ReconstructionSettings.from_mapping(d, source=str(path))
+
+
+#: Named settings (``erti reconstruct --preset NAME``): changes from the defaults.
+#: ``default`` is the defaults; ``fast`` trades sampling for speed (one resolution
+#: level, a shorter run), measured in docs/inference.md.
+PRESETS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "fast": {"levels": 1, "iterations": 600, "chains": 2},
+}
+
+
+def preset_settings(name: str, changes: dict[str, Any] | None = None) -> ReconstructionSettings:
+    """The settings of preset ``name`` (:data:`PRESETS`), with ``changes`` on top.
+
+    Raises
+    ------
+    ErtiError
+        Unknown preset, or an impossible change.
+    """
+    if name not in PRESETS:
+        raise ErtiError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
+    merged = {**PRESETS[name], **(changes or {})}
+    return ReconstructionSettings.from_mapping(merged, source=f"preset {name}")

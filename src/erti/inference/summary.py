@@ -16,29 +16,61 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from erti.inference.posterior import Posterior
 from erti.inference.sampler import ChainResult
 from erti.inference.state import State
+from erti.inference.transforms import physical_rows as _physical_rows
+from erti.inference.transforms import transformed_rows
 
-__all__ = ["facet_statistics", "physical_rows", "postprocess_map", "split_rhat"]
+__all__ = [
+    "FacetStatistics",
+    "coherent_estimates",
+    "facet_statistics",
+    "physical_rows",
+    "postprocess_map",
+    "split_rhat",
+    "to_transformed",
+]
+
+
+class FacetStatistics(NamedTuple):
+    """Posterior statistics of one MAP facet (physical rows ``[distance_m, height_m,
+    albedo, orientation_rad]``).
+
+    Attributes
+    ----------
+    wedge : int
+        Wedge index in the level's numbering.
+    map : ndarray of shape (4,)
+        The post-processed MAP facet.
+    mean, std : ndarray of shape (4,)
+        Posterior mean and std over the matched samples (orientation: of its magnitude,
+        the mean carrying the MAP's sign).
+    existence : float
+        Fraction of samples with a matched facet.
+    sign_fraction : float
+        Fraction of matched samples with a positive orientation.
+    matched : tuple of ndarray
+        Per chain, the matched facets' physical rows at each record (NaN where a record
+        has none), shape (num_records, 4): the per-facet traces for R-hat and ESS.
+    """
+
+    wedge: int
+    map: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    existence: float
+    sign_fraction: float
+    matched: tuple = ()
 
 
 def physical_rows(rows: np.ndarray, post: Posterior, ceiling_height_m) -> np.ndarray:
-    """Transformed rows ``[t, a, h, o]`` (m, 4) to ``[distance_m, height_m, albedo, phi]``.
-
-    ``ceiling_height_m`` (float, or one per row) caps the heights.
-    """
-    d = post.data
-    rows = np.asarray(rows, float).reshape(-1, 4)
-    out = np.empty_like(rows)
-    out[:, 0] = d.min_range_m + rows[:, 0] * d.range_step_m
-    out[:, 1] = np.minimum(np.exp(rows[:, 2]), ceiling_height_m)
-    out[:, 2] = np.exp(rows[:, 1])
-    out[:, 3] = post.prior.orientation_max_rad * np.tanh(rows[:, 3])
-    return out
+    """:func:`erti.inference.transforms.physical_rows` on ``post``'s range grid."""
+    return _physical_rows(rows, post.grid, ceiling_height_m)
 
 
 def split_rhat(chains: list[np.ndarray]) -> float:
@@ -99,20 +131,17 @@ def facet_statistics(
     chains: list[ChainResult],
     *,
     match_radius_m: float,
-) -> list[dict]:
-    """Posterior statistics of each facet of ``state`` (a post-processed MAP).
-
-    Returns
-    -------
-    list of dict
-        One per facet, in wedge order: ``wedge``, ``map`` (physical row), ``mean``,
-        ``std`` (arrays of 4: distance, height, albedo, orientation; for the orientation
-        the mean and std are of its magnitude, the mean carrying the MAP's sign),
-        ``existence``, ``sign_fraction`` (fraction of matched samples with positive
-        orientation).
-    """
+) -> list[FacetStatistics]:
+    """Posterior statistics of each facet of ``state`` (a post-processed MAP), in wedge
+    order (see :class:`FacetStatistics`)."""
     samples = [s for ch in chains for s in ch.samples]
     num_samples = len(samples)
+    chain_of_sample = np.concatenate(
+        [np.full(len(ch.samples), c, np.int64) for c, ch in enumerate(chains)] or [np.zeros(0)]
+    ).astype(np.int64)
+    record_of_sample = np.concatenate(
+        [np.arange(len(ch.samples)) for ch in chains] or [np.zeros(0)]
+    ).astype(np.int64)
     d = post.data
     radius_cells = match_radius_m / d.range_step_m
     # all sampled facets as flat arrays: sample index, wedge, transformed row
@@ -138,90 +167,93 @@ def facet_statistics(
             first[1:] = s_k[order][1:] != s_k[order][:-1]
             nearest = order[first]
             nearest = nearest[dist[nearest] <= radius_cells]
+            matched = tuple(np.full((len(ch.samples), 4), np.nan) for ch in chains)
             if nearest.size:
                 m = physical_rows(r_k[nearest], post, ceil_h[s_k[nearest]])
                 sign = float(np.mean(m[:, 3] > 0))
                 m[:, 3] = np.abs(m[:, 3])  # the sign is decided below, from the MAP
                 mean, std = m.mean(axis=0), m.std(axis=0)
                 mean[3] = mean[3] if phys[i, 3] >= 0 else -mean[3]
+                sid = s_k[nearest]
+                for c in range(len(chains)):
+                    mine = chain_of_sample[sid] == c
+                    matched[c][record_of_sample[sid[mine]]] = m[mine]
             else:
                 mean, std, sign = phys[i].copy(), np.zeros(4), float(phys[i, 3] > 0)
             out.append(
-                {
-                    "wedge": k,
-                    "map": phys[i],
-                    "mean": mean,
-                    "std": std,
-                    "existence": nearest.size / max(num_samples, 1),
-                    "sign_fraction": sign,
-                }
+                FacetStatistics(
+                    wedge=k,
+                    map=phys[i],
+                    mean=mean,
+                    std=std,
+                    existence=nearest.size / max(num_samples, 1),
+                    sign_fraction=sign,
+                    matched=matched,
+                )
             )
-    _harmonise_signs(out, post)
-    return out
+    return _harmonise_signs(out, post)
 
 
 def to_transformed(phys: np.ndarray, post: Posterior) -> np.ndarray:
-    """Physical rows ``[distance_m, height_m, albedo, phi]`` back to ``[t, a, h, o]``."""
-    d, phi_max = post.data, post.prior.orientation_max_rad
-    phys = np.asarray(phys, float).reshape(-1, 4)
-    lim = 0.999 * phi_max
-    return np.column_stack(
-        [
-            (phys[:, 0] - d.min_range_m) / d.range_step_m,
-            np.log(np.maximum(phys[:, 2], 1e-12)),
-            np.log(np.maximum(phys[:, 1], 1e-12)),
-            np.arctanh(np.clip(phys[:, 3], -lim, lim) / phi_max),
-        ]
-    )
+    """:func:`erti.inference.transforms.transformed_rows` on ``post``'s range grid."""
+    return transformed_rows(phys, post.grid)
 
 
 def coherent_estimates(
-    stats: list[dict], post: Posterior, state: State, max_loss: float
-) -> list[int]:
+    stats: list[FacetStatistics], post: Posterior, state: State, max_loss: float
+) -> tuple[list[FacetStatistics], list[int]]:
     """Fall back to the MAP values in wedges where the posterior means do not fit.
 
     A posterior mean over samples that mix two modes (e.g. a faint facet at two ranges)
     can describe no configuration the data support. For each wedge the log-likelihood of
     its facets at their posterior means is compared with that of the MAP values; where
-    it is lower by more than ``max_loss``, the wedge's facets report their MAP values
-    (``stats`` is changed in place). Returns the wedges where that happened.
+    it is lower by more than ``max_loss``, the wedge's facets report their MAP values.
+
+    Returns
+    -------
+    stats : list of FacetStatistics
+        A new list, with ``mean = map`` in the fallen-back wedges.
+    fallback : list of int
+        The wedges where that happened.
     """
     fallback = []
+    h, a = state.ceiling_height_m, state.ceiling_albedo
     for k in range(post.data.num_wedges):
-        entries = [f for f in stats if f["wedge"] == k]
+        entries = [f for f in stats if f.wedge == k]
         if not entries:
             continue
-        h, a = state.ceiling_height_m, state.ceiling_albedo
         ll_mean = post.wedge_loglik(
-            k, to_transformed(np.array([f["mean"] for f in entries]), post), h, a
+            k, to_transformed(np.array([f.mean for f in entries]), post), h, a
         )
         ll_map = post.wedge_loglik(
-            k, to_transformed(np.array([f["map"] for f in entries]), post), h, a
+            k, to_transformed(np.array([f.map for f in entries]), post), h, a
         )
         if ll_mean < ll_map - max_loss:
-            for f in entries:
-                f["mean"] = f["map"].copy()
             fallback.append(k)
-    return fallback
+    out = [f._replace(mean=f.map.copy()) if f.wedge in fallback else f for f in stats]
+    return out, fallback
 
 
-def _harmonise_signs(facets: list[dict], post: Posterior) -> None:
-    """Undecided orientation signs follow the neighbours' absolute normal direction."""
+def _harmonise_signs(facets: list[FacetStatistics], post: Posterior) -> list[FacetStatistics]:
+    """Undecided orientation signs follow the neighbours' absolute normal direction.
+
+    Returns a new list; facets are visited in order, each judged against its
+    neighbours' signs as they stand (earlier changes included).
+    """
     bis = post.data.bisectors_rad
-    for f in facets:
-        if not 0.25 <= f["sign_fraction"] <= 0.75 or f["map"][3] == 0:
+    out = list(facets)
+    for j, f in enumerate(facets):
+        if not 0.25 <= f.sign_fraction <= 0.75 or f.map[3] == 0:
             continue
-        k, r, phi = f["wedge"], f["map"][0], f["map"][3]
+        k, r, phi = f.wedge, f.map[0], f.map[3]
         neigh = [
-            g
-            for g in facets
-            if abs(g["wedge"] - k) == 1 and abs(g["map"][0] - r) <= 0.4 and g is not f
+            g for g in out if abs(g.wedge - k) == 1 and abs(g.map[0] - r) <= 0.4 and g is not f
         ]
         if not neigh:
             continue
-        target = np.mean([bis[g["wedge"]] + g["map"][3] for g in neigh])
+        target = np.mean([bis[g.wedge] + g.map[3] for g in neigh])
         if abs(bis[k] - phi - target) < abs(bis[k] + phi - target):
-            f["map"] = f["map"].copy()
-            f["map"][3] = -phi
-            f["mean"] = f["mean"].copy()
-            f["mean"][3] = -f["mean"][3]
+            new_map, new_mean = f.map.copy(), f.mean.copy()
+            new_map[3], new_mean[3] = -phi, -new_mean[3]
+            out[j] = f._replace(map=new_map, mean=new_mean)
+    return out

@@ -105,10 +105,13 @@ def _facet_table(result: Reconstruction) -> str:
     head = (
         "<tr><th>#</th><th>wedge</th><th>range (m)</th><th>&plusmn;</th><th>height (m)</th>"
         "<th>&plusmn;</th><th>albedo</th><th>&plusmn;</th><th>orientation (deg)</th>"
-        "<th>&plusmn;</th><th>existence p</th><th>p0 (x, y) m</th><th>p1 (x, y) m</th></tr>"
+        "<th>&plusmn;</th><th>existence p</th><th>p0 (x, y) m</th><th>p1 (x, y) m</th>"
+        "<th>ESS (range)</th></tr>"
     )
     rows = []
     for n, f in enumerate(result.facets):
+        ess = (f.diagnostics.get("ess_bulk") or {}).get("distance_m")
+        ess_cell = "&ndash;" if ess is None or ess != ess else f"{ess:.0f}"
         s = f.std
         rows.append(
             f"<tr><td>{n}</td><td>{f.wedge}</td><td>{f.distance_m:.3f}</td>"
@@ -117,9 +120,35 @@ def _facet_table(result: Reconstruction) -> str:
             f"<td>{s.get('albedo', 0.0):.2g}</td><td>{math.degrees(f.orientation_rad):.1f}</td>"
             f"<td>{math.degrees(s.get('orientation_rad', 0.0)):.1f}</td>"
             f"<td>{f.existence_probability:.2f}</td>"
-            f"<td>({f.p0[0]:.2f}, {f.p0[1]:.2f})</td><td>({f.p1[0]:.2f}, {f.p1[1]:.2f})</td></tr>"
+            f"<td>({f.p0[0]:.2f}, {f.p0[1]:.2f})</td><td>({f.p1[0]:.2f}, {f.p1[1]:.2f})</td>"
+            f"<td>{ess_cell}</td></tr>"
         )
     return f'<div class="scroll"><table id="facet-table">{head}{"".join(rows)}</table></div>'
+
+
+def _convergence_section(result: Reconstruction) -> str:
+    """Rank-normalised R-hat and bulk/tail ESS of the scalar summaries (Vehtari et al. 2021)."""
+    d = result.diagnostics
+    rhat, bulk, tail = (d.get(k) or {} for k in ("rhat", "ess_bulk", "ess_tail"))
+    if not bulk:
+        return ""
+
+    def num(v: Any, fmt: str) -> str:
+        return "&ndash;" if v is None or v != v else format(float(v), fmt)
+
+    rows = "".join(
+        f"<tr><td>{_e(name)}</td><td>{num(rhat.get(name), '.3f')}</td>"
+        f"<td>{num(bulk.get(name), '.0f')}</td><td>{num(tail.get(name), '.0f')}</td></tr>"
+        for name in bulk
+    )
+    return (
+        "<section><h2>Chain convergence</h2>"
+        '<p class="note">Rank-normalised split R&#770; (1 = the chains agree; &le; 1.05 is '
+        "the usual bar) and bulk / tail effective sample sizes over all chains (Vehtari et "
+        "al. 2021). Each facet's own ESS is in the facet table.</p>"
+        '<table class="kv" id="convergence"><tr><th>quantity</th><th>R&#770;</th>'
+        f"<th>bulk ESS</th><th>tail ESS</th></tr>{rows}</table></section>"
+    )
 
 
 def _figure_img(fig, alt: str) -> str:
@@ -248,6 +277,7 @@ def render_report(
         f"<section><h2>Settings</h2>{_kv_table(result.settings)}</section>"
         f"<section><h2>Forward model</h2>{_kv_table(result.model)}</section>"
         "</div>"
+        f"{_convergence_section(result)}"
         f"<section><h2>Diagnostics</h2>{_kv_table(result.diagnostics)}</section>"
     )
     stamp = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")

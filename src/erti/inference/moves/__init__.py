@@ -1,10 +1,24 @@
-"""Reversible-jump moves: each proposes, only the sampler accepts or rejects."""
+"""Reversible-jump moves: each proposes, only the sampler accepts or rejects.
 
-from erti.inference.moves.base import Move, Proposal
+Importing this package registers the built-in moves in :data:`MOVES` (name -> class).
+The sampler lists them in the order of the settings' ``move_weights``.
+"""
+
+from erti.inference.moves.base import MOVES, KernelMove, Move, Proposal
 from erti.inference.moves.birth_death import BirthDeath
 from erti.inference.moves.ceiling import CeilingMove
 from erti.inference.moves.dilate_erode import DilateErode
 from erti.inference.moves.mark import Mark
 from erti.inference.moves.shift import Shift
 
-__all__ = ["BirthDeath", "CeilingMove", "DilateErode", "Mark", "Move", "Proposal", "Shift"]
+__all__ = [
+    "MOVES",
+    "BirthDeath",
+    "CeilingMove",
+    "DilateErode",
+    "KernelMove",
+    "Mark",
+    "Move",
+    "Proposal",
+    "Shift",
+]

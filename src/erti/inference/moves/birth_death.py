@@ -13,42 +13,88 @@ transformed coordinates the prior is written in, so the Jacobian is 1.
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
+import numba
 import numpy as np
 
-from erti.inference.moves._kernels import KINDS, NOT_APPLICABLE, birth_death_kernel
-from erti.inference.moves.base import Move, Proposal
-from erti.inference.posterior import Posterior
-from erti.inference.state import State
+from erti.inference.moves._kernels import (
+    birth_marks_mean_std,
+    locate,
+    log_q_birth,
+    total_facets,
+)
+from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
 
-__all__ = ["BirthDeath"]
+__all__ = ["BirthDeath", "BirthDeathParams"]
 
 
-class BirthDeath(Move):
+class BirthDeathParams(NamedTuple):
+    """Parameters of :class:`BirthDeath`.
+
+    Attributes
+    ----------
+    cdf : ndarray of shape (L, G)
+        Cumulative birth-range distribution of each wedge (from ``log_candidates``).
+    """
+
+    cdf: np.ndarray
+
+
+@numba.njit(cache=True)
+def birth_death_kernel(params, F, n, scalars, ctx, rng, scratch):
+    """Birth (prob 1/2) or death (1/2); kinds ``("birth", "death")``."""
+    p, log_candidates, cdf = ctx.prior, ctx.data.log_candidates, params.cdf
+    out, buf, mean, std = scratch.out, scratch.buf, scratch.b1, scratch.b2
+    L = n.shape[0]
+    N = total_facets(n)
+    G = cdf.shape[1]
+    if rng.random() < 0.5:
+        k = rng.integers(0, L)
+        t = np.searchsorted(cdf[k], rng.random(), side="right")
+        if t > G - 1:
+            t = G - 1
+        birth_marks_mean_std(F, n, k, float(t), p, buf, mean, std)
+        for i in range(n[k]):
+            out[i] = F[k, i]
+        m = n[k]
+        out[m, 0] = float(t)
+        for c in range(3):
+            out[m, 1 + c] = mean[c] + std[c] * rng.standard_normal()
+        lr = -math.log(N + 1) - log_q_birth(F, n, k, out[m], p, log_candidates, buf, mean, std)
+        return k, m + 1, lr, 0
+    if N == 0:
+        return NOT_APPLICABLE, 0, 0.0, 1
+    k, i = locate(n, rng.integers(0, N))
+    lr = log_q_birth(F, n, k, F[k, i], p, log_candidates, buf, mean, std) + math.log(N)
+    m = 0
+    for j in range(n[k]):
+        if j != i:
+            out[m] = F[k, j]
+            m += 1
+    return k, m, lr, 1
+
+
+class BirthDeath(KernelMove):
     """Add a facet at a candidate range, or remove one."""
 
     name = "birth_death"
+    kinds = ("birth", "death")
+    Params = BirthDeathParams
+    kernel = birth_death_kernel
 
-    def __init__(self, posterior: Posterior) -> None:
+    def __init__(self, posterior) -> None:
         self.post = posterior
         cdf = np.cumsum(np.exp(posterior.data.log_candidates), axis=1)
-        self.cdf = np.ascontiguousarray(cdf / cdf[:, -1:])
-        self._out = np.zeros((posterior.capacity + 1, 4))
-        self._buf = np.zeros((3, 3))
+        self.params = BirthDeathParams(np.ascontiguousarray(cdf / cdf[:, -1:]))
 
-    def propose(self, state: State, rng: np.random.Generator) -> Proposal | None:
-        b = self._buf
-        k, m, log_ratio, kind = birth_death_kernel(
-            state.F,
-            state.n,
-            self.post.prior,
-            self.post.data.log_candidates,
-            self.cdf,
-            rng,
-            self._out,
-            b[0],
-            b[1],
-            b[2],
-        )
-        if k == NOT_APPLICABLE:
-            return None
-        return Proposal(int(k), self._out[:m].copy(), None, float(log_ratio), KINDS[kind])
+    @property
+    def cdf(self) -> np.ndarray:
+        """ndarray of shape (L, G): the cumulative birth-range distributions."""
+        return self.params.cdf
+
+    @classmethod
+    def from_settings(cls, posterior, settings) -> BirthDeath:
+        """The move for ``posterior``'s level (no settings of its own)."""
+        return cls(posterior)

@@ -7,27 +7,55 @@ enters the ratio.
 
 from __future__ import annotations
 
-import numpy as np
+import math
+from typing import NamedTuple
 
-from erti.inference.moves._kernels import KINDS, ceiling_kernel
-from erti.inference.moves.base import Move, Proposal
-from erti.inference.state import State
+import numba
 
-__all__ = ["CeilingMove"]
+from erti.inference.moves.base import CEILING, KernelMove
+
+__all__ = ["CeilingMove", "CeilingParams"]
 
 
-class CeilingMove(Move):
+class CeilingParams(NamedTuple):
+    """Parameters of :class:`CeilingMove`.
+
+    Attributes
+    ----------
+    step : float
+        Random-walk std of log height and log albedo.
+    """
+
+    step: float
+
+
+@numba.njit(cache=True)
+def ceiling_kernel(params, F, n, scalars, ctx, rng, scratch):
+    """Log-space random walk of the ceiling into ``scratch.out[0, :2]``; kinds ``("ceiling",)``."""
+    dh = params.step * rng.standard_normal()
+    da = params.step * rng.standard_normal()
+    scratch.out[0, 0] = scalars[0] * math.exp(dh)
+    scratch.out[0, 1] = scalars[1] * math.exp(da)
+    return CEILING, 0, dh + da, 0
+
+
+class CeilingMove(KernelMove):
     """Random walk of the ceiling in log space."""
 
     name = "ceiling"
+    kinds = ("ceiling",)
+    Params = CeilingParams
+    kernel = ceiling_kernel
 
     def __init__(self, step_std: float) -> None:
-        self.step = float(step_std)
-        self._out = np.zeros((1, 4))
+        self.params = CeilingParams(float(step_std))
 
-    def propose(self, state: State, rng: np.random.Generator) -> Proposal | None:
-        _, _, log_ratio, kind = ceiling_kernel(
-            state.ceiling_height_m, state.ceiling_albedo, self.step, rng, self._out
-        )
-        h, a = float(self._out[0, 0]), float(self._out[0, 1])
-        return Proposal(-1, None, (h, a), float(log_ratio), KINDS[kind])
+    @property
+    def step(self) -> float:
+        """Random-walk std in log space."""
+        return self.params.step
+
+    @classmethod
+    def from_settings(cls, posterior, settings) -> CeilingMove:
+        """``ceiling_step_std``."""
+        return cls(settings.ceiling_step_std)

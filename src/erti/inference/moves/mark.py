@@ -8,29 +8,74 @@ move to mix).
 
 from __future__ import annotations
 
-import numpy as np
+from typing import NamedTuple
 
-from erti.inference.moves._kernels import KINDS, NOT_APPLICABLE, mark_kernel
-from erti.inference.moves.base import Move, Proposal
-from erti.inference.state import State
+import numba
 
-__all__ = ["Mark"]
+from erti.inference.moves._kernels import locate, total_facets
+from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
+
+__all__ = ["Mark", "MarkParams"]
 
 
-class Mark(Move):
+class MarkParams(NamedTuple):
+    """Parameters of :class:`Mark`.
+
+    Attributes
+    ----------
+    step : float
+        Random-walk std in transformed units (log albedo, log height, ``o``).
+    flip_probability : float
+        Probability of a sign flip of the orientation instead of a step.
+    """
+
+    step: float
+    flip_probability: float
+
+
+@numba.njit(cache=True)
+def mark_kernel(params, F, n, scalars, ctx, rng, scratch):
+    """Step one mark of one facet, or flip its orientation.
+
+    Kinds ``("albedo", "height", "orientation", "flip")``.
+    """
+    out = scratch.out
+    N = total_facets(n)
+    if N == 0:
+        return NOT_APPLICABLE, 0, 0.0, 0
+    k, i = locate(n, rng.integers(0, N))
+    for j in range(n[k]):
+        out[j] = F[k, j]
+    if rng.random() < params.flip_probability:
+        out[i, 3] = -out[i, 3]
+        return k, n[k], 0.0, 3
+    c = 1 + rng.integers(0, 3)
+    out[i, c] += params.step * rng.standard_normal()
+    return k, n[k], 0.0, c - 1
+
+
+class Mark(KernelMove):
     """Random walk on one mark of one facet; with probability ``flip`` a sign flip."""
 
     name = "mark"
+    kinds = ("albedo", "height", "orientation", "flip")
+    Params = MarkParams
+    kernel = mark_kernel
 
-    def __init__(self, step_std: float, flip_probability: float = 0.1, capacity: int = 32) -> None:
-        self.step = float(step_std)
-        self.flip = float(flip_probability)
-        self._out = np.zeros((capacity + 1, 4))
+    def __init__(self, step_std: float, flip_probability: float = 0.1) -> None:
+        self.params = MarkParams(float(step_std), float(flip_probability))
 
-    def propose(self, state: State, rng: np.random.Generator) -> Proposal | None:
-        if self._out.shape[0] < state.F.shape[1] + 1:
-            self._out = np.zeros((state.F.shape[1] + 1, 4))
-        k, m, log_ratio, kind = mark_kernel(state.F, state.n, self.step, self.flip, rng, self._out)
-        if k == NOT_APPLICABLE:
-            return None
-        return Proposal(int(k), self._out[:m].copy(), None, float(log_ratio), KINDS[kind])
+    @property
+    def step(self) -> float:
+        """Random-walk std."""
+        return self.params.step
+
+    @property
+    def flip(self) -> float:
+        """Probability of a sign flip."""
+        return self.params.flip_probability
+
+    @classmethod
+    def from_settings(cls, posterior, settings) -> Mark:
+        """``mark_step_std`` and ``mark_flip_probability``."""
+        return cls(settings.mark_step_std, settings.mark_flip_probability)

@@ -1,0 +1,229 @@
+"""From the chains to the result: MAP post-processing, statistics, the Reconstruction.
+
+:func:`assemble` takes the chains' outputs (:class:`erti.inference.levels.ChainOutput`)
+and builds the :class:`erti.reconstruction.Reconstruction`: the MAP over chains of the
+fine level, post-processed; the per-facet posterior statistics
+(:func:`erti.inference.summary.facet_statistics`); the ceiling; the diagnostics
+(chain agreement, acceptance, timing).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from erti.geometry import facet_endpoints
+from erti.inference.diagnostics import summarise_draws
+from erti.inference.levels import ChainOutput, PreparedLevels, build_posterior
+from erti.inference.posterior import Posterior
+from erti.inference.sampler import ChainResult
+from erti.inference.settings import ReconstructionSettings
+from erti.inference.state import State
+from erti.inference.summary import (
+    FacetStatistics,
+    coherent_estimates,
+    facet_statistics,
+    postprocess_map,
+)
+from erti.measurement import Measurement
+from erti.reconstruction import (
+    CeilingEstimate,
+    FacetEstimate,
+    ModelInfo,
+    Reconstruction,
+    WedgeInfo,
+)
+
+__all__ = ["FineLevelSummary", "assemble", "facet_diagnostics", "summarise_fine_level"]
+
+_KEYS = ("distance_m", "height_m", "albedo", "orientation_rad")
+
+
+@dataclass(frozen=True)
+class FineLevelSummary:
+    """The fine level's chains summarised.
+
+    Attributes
+    ----------
+    posterior : Posterior
+    chains : list of ChainResult
+    best : ChainResult
+        The chain with the highest MAP.
+    state : State
+        Its MAP, post-processed.
+    facets : list of FacetStatistics
+    fallback : list of int
+        Wedges that report MAP values (posterior means did not fit).
+    """
+
+    posterior: Posterior
+    chains: list[ChainResult]
+    best: ChainResult
+    state: State
+    facets: list[FacetStatistics]
+    fallback: list[int]
+
+
+def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float]]:
+    """R-hat and ESS of a facet's distance and height over its matched samples.
+
+    Each chain contributes its records that hold a matched facet (in order); chains are
+    truncated to the shortest, so a facet missing from most records of one chain gets
+    few draws (and NaN below 4).
+    """
+    out: dict[str, dict[str, float]] = {"rhat": {}, "ess_bulk": {}, "ess_tail": {}}
+    for col, key in ((0, "distance_m"), (1, "height_m")):
+        draws = [m[~np.isnan(m[:, col]), col] for m in f.matched]
+        d = summarise_draws(draws)
+        out["rhat"][key], out["ess_bulk"][key], out["ess_tail"][key] = d
+    return out
+
+
+def summarise_fine_level(
+    prepared: PreparedLevels, outputs: list[ChainOutput], s: ReconstructionSettings
+) -> FineLevelSummary:
+    """MAP over chains, post-processed, and the per-facet statistics of the fine level."""
+    post = build_posterior(prepared.levels[-1][0], s)
+    chains = [o.levels[-1] for o in outputs]
+    best = max(chains, key=lambda c: c.map_log_posterior)
+    state = postprocess_map(
+        best.map_state, post, min_height_m=s.min_height_m, min_delta_loglik=s.min_delta_loglik
+    )
+    stats = facet_statistics(state, post, chains, match_radius_m=s.match_radius_m)
+    stats, fallback = coherent_estimates(stats, post, state, s.max_mean_loglik_loss)
+    return FineLevelSummary(post, chains, best, state, stats, fallback)
+
+
+def assemble(
+    measurement: Measurement,
+    prepared: PreparedLevels,
+    outputs: list[ChainOutput],
+    s: ReconstructionSettings,
+    *,
+    seed: int | None,
+    runtime_s: float,
+    summary: FineLevelSummary | None = None,
+    timing: dict | None = None,
+) -> Reconstruction:
+    """The :class:`Reconstruction` of ``measurement`` from its chains.
+
+    Parameters
+    ----------
+    measurement : Measurement
+        The original measurement (its file name and IRF are recorded).
+    prepared : PreparedLevels
+    outputs : list of ChainOutput
+        One per chain, in chain order.
+    s : ReconstructionSettings
+    seed : int or None
+    runtime_s : float
+        Wall time to record.
+    summary : FineLevelSummary, optional
+        From :func:`summarise_fine_level` (computed if ``None``).
+    timing : dict, optional
+        Wall-time split to keep in ``Reconstruction.timing``.
+    """
+    fs = summary or summarise_fine_level(prepared, outputs, s)
+    post, chains, state, offset = fs.posterior, fs.chains, fs.state, prepared.wedge_offset
+    d = post.data
+    wedges = tuple(
+        WedgeInfo(
+            int(d.wedge_index[k]) + offset,
+            float(d.wedge_edges_rad[k, 0]),
+            float(d.wedge_edges_rad[k, 1]),
+        )
+        for k in range(d.num_wedges)
+    )
+    facets = []
+    for f in fs.facets:
+        k = f.wedge
+        dist, height, albedo, phi = (float(x) for x in f.mean)
+        height = min(height, float(state.ceiling_height_m))  # capped at the reported ceiling
+        lo, hi = d.wedge_edges_rad[k]
+        p0, p1 = facet_endpoints(dist, phi, float(lo), float(hi))
+        facets.append(
+            FacetEstimate(
+                wedge=int(d.wedge_index[k]) + offset,
+                distance_m=dist,
+                height_m=height,
+                albedo=albedo,
+                orientation_rad=phi,
+                p0=(float(p0[0]), float(p0[1])),
+                p1=(float(p1[0]), float(p1[1])),
+                existence_probability=float(f.existence),
+                std={key: float(v) for key, v in zip(_KEYS, f.std, strict=True)},
+                map={key: float(v) for key, v in zip(_KEYS, f.map, strict=True)},
+                diagnostics=facet_diagnostics(f),
+            )
+        )
+    ceil = np.concatenate([c.trace_ceiling for c in chains])
+    ceiling = CeilingEstimate(
+        height_m=float(state.ceiling_height_m),
+        albedo=float(state.ceiling_albedo),
+        height_std_m=float(ceil[:, 0].std()) if len(ceil) else 0.0,
+        albedo_std=float(ceil[:, 1].std()) if len(ceil) else 0.0,
+    )
+    scalars = {
+        "num_facets": summarise_draws([c.trace_num_facets for c in chains]),
+        "ceiling_height_m": summarise_draws([c.trace_ceiling[:, 0] for c in chains]),
+        "log_posterior": summarise_draws([c.trace_log_posterior for c in chains]),
+    }
+    acceptance: dict[str, list[int]] = {}
+    for c in chains:
+        for kind, (acc, tot) in c.acceptance.items():
+            a = acceptance.setdefault(kind, [0, 0])
+            a[0] += acc
+            a[1] += tot
+    irf_fwhm = s.irf_fwhm_s if measurement.irf is None and s.irf_fwhm_s else None
+    settings = s.to_dict()
+    settings["seed"] = seed
+    model = ModelInfo(
+        gain=float(d.gain),
+        bin_width_s=float(d.bin_width_s),
+        first_bin_s=float(d.first_bin_s),
+        time_rebin=int(s.time_rebin),
+        width_factor=float(s.width_factor),
+        irf_fwhm_s=irf_fwhm,
+        irf_from_measurement=measurement.irf is not None,
+        min_range_m=float(d.min_range_m),
+        range_step_m=float(d.range_step_m),
+        likelihood=s.likelihood,
+        spots_left_out=(0,) if offset else (),
+    )
+    notes = list(prepared.notes) + [
+        f"wedge {int(d.wedge_index[k]) + offset}: posterior means did not fit, MAP values reported"
+        for k in fs.fallback
+    ]
+    diagnostics = {
+        "rhat": {k: v.rhat for k, v in scalars.items()},
+        "ess_bulk": {k: v.ess_bulk for k, v in scalars.items()},
+        "ess_tail": {k: v.ess_tail for k, v in scalars.items()},
+        "rhat_method": "rank-normalised split R-hat, bulk and tail ESS (Vehtari et al. 2021)",
+        "num_chains": len(chains),
+        "acceptance": {k: (a / t if t else 0.0) for k, (a, t) in acceptance.items()},
+        "map_log_posterior": float(fs.best.map_log_posterior),
+        "chains_map_log_posterior": [float(c.map_log_posterior) for c in chains],
+        "num_samples": int(sum(len(c.samples) for c in chains)),
+        "levels": [
+            {
+                "num_wedges": int(dd.num_wedges),
+                "num_bins": int(dd.num_bins),
+                "moves_per_chain": int(s.iterations * dd.num_wedges),
+            }
+            for dd, _ in prepared.levels
+        ],
+        "notes": notes,
+    }
+    return Reconstruction(
+        input=os.path.basename(measurement.provenance.source),
+        wedges=wedges,
+        ceiling=ceiling,
+        facets=tuple(facets),
+        runtime_s=float(runtime_s),
+        settings=settings,
+        model=model.to_dict(),
+        diagnostics=diagnostics,
+        timing=dict(timing or {}),
+    )
