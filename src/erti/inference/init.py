@@ -26,6 +26,7 @@ import numpy as np
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
 from erti.forward import gaussian_irf, model_into, wedge_transient, work_size
+from erti.inference.nuisance import NuisanceBasis, build_nuisance, marginal_terms
 from erti.inference.posterior import LevelData
 from erti.inference.settings import ReconstructionSettings
 from erti.measurement import Measurement
@@ -46,12 +47,15 @@ class InitialGuess(NamedTuple):
         Best single-facet range per wedge (NaN where no facet stands out).
     facet_albedo : ndarray of shape (L,)
         Its least-squares albedo (relative to ``gain``).
+    nuisance : NuisanceBasis or None
+        The level's linear nuisance terms with their setup estimates and notes.
     """
 
     ceiling_height_m: float
     ceiling_albedo: float
     facet_range_m: np.ndarray
     facet_albedo: np.ndarray
+    nuisance: NuisanceBasis | None = None
 
 
 def _gate(counts: np.ndarray) -> np.ndarray:
@@ -131,8 +135,14 @@ def _ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z):
     return total, float(np.median(amps))
 
 
-def _fit_ceiling(y, inv_var, half_angle, t0, bw, irf, centres_m, gate_idx, r_min, r_max):
+def _fit_ceiling(
+    y, inv_var, half_angle, t0, bw, irf, centres_m, gate_idx, r_min, r_max, around=None
+):
     """Ceiling height (m) and amplitude: a grid search, then a finer one about the best.
+
+    ``around`` (m), if given, is the measured onset of the light shared by all wedges
+    (:mod:`erti.inference.nuisance`): a ceiling at height ``z_c`` first returns light at
+    range ``z_c``, so the coarse search is limited to ``around +- 0.3 m``.
 
     The ceiling is the one contribution every wedge shares with the same timing; walls
     differ from wedge to wedge. Fitting each wedge by its best single wall plus the
@@ -143,6 +153,8 @@ def _fit_ceiling(y, inv_var, half_angle, t0, bw, irf, centres_m, gate_idx, r_min
     ranges = centres_m[lo_i:hi_i:3]
     ranges = ranges[(ranges >= r_min) & (ranges <= r_max)]
     z_lo, z_hi = max(1.2, r_min + 0.2), max(min(6.0, r_max - 0.3), 1.5)
+    if around is not None and z_lo < around < z_hi:
+        z_lo, z_hi = max(z_lo, around - 0.3), min(z_hi, around + 0.3)
     coarse = np.arange(z_lo, z_hi + 1e-9, 0.15)
     scores = [_ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z)[0] for z in coarse]
     z0 = float(coarse[int(np.argmax(scores))])
@@ -216,10 +228,28 @@ def prepare_level(
     y = np.ascontiguousarray(sig.y)
     g_ref = float(np.median(half))
 
+    # --- linear nuisance terms (marginalised in the likelihood); the initial estimates
+    # below work on the data with their prior means removed
+    nuis = build_nuisance(
+        m.counts,
+        y,
+        inv_var,
+        gate,
+        centres_m,
+        bw,
+        irf,
+        pedestal=settings.pedestal,
+        late_light=settings.late_light,
+        visible_shift=settings.visible_shift,
+    )
+    nuis_fixed = np.einsum("lj,ljt->lt", nuis.prior_mean, nuis.basis)
+    y_init = y - nuis_fixed
+
     # --- ceiling height: the one shape shared by every wedge (see _fit_ceiling)
     if ceiling is None:
+        onset = nuis.estimates.get("late_light", {}).get("onset_m")
         ceil_h, ceil_amp = _fit_ceiling(
-            y, inv_var, g_ref, t0, bw, irf, centres_m, gate_idx, r_min, r_max
+            y_init, inv_var, g_ref, t0, bw, irf, centres_m, gate_idx, r_min, r_max, onset
         )
     else:
         ceil_h, ceil_amp = ceiling[0], math.nan
@@ -235,7 +265,7 @@ def prepare_level(
     )
     if ceiling is not None and gain is not None:
         ceil_amp = ceiling[1] * gain
-    resid = y - ceil_amp * c_unit
+    resid = y_init - ceil_amp * c_unit
     in_window = (centres_m >= r_min) & (centres_m <= r_max)
     score_r = centres_m[in_window]
     tall = 0.95 * ceil_h
@@ -270,6 +300,9 @@ def prepare_level(
     q = (1.0 - settings.candidate_floor) * q + settings.candidate_floor / G
     log_q = np.log(q / q.sum(axis=1, keepdims=True))
 
+    bw_, a_inv, b0, const = marginal_terms(
+        nuis.basis, nuis.prior_mean, nuis.prior_std, y, np.ascontiguousarray(inv_var)
+    )
     data = LevelData(
         y=y,
         inv_var=np.ascontiguousarray(inv_var),
@@ -287,6 +320,13 @@ def prepare_level(
         range_step_m=float(step),
         num_cells=G,
         log_candidates=np.ascontiguousarray(log_q),
+        nuis_basis=np.ascontiguousarray(nuis.basis),
+        nuis_bw=bw_,
+        nuis_a_inv=a_inv,
+        nuis_b0=b0,
+        nuis_const=const,
+        nuis_mean=np.ascontiguousarray(nuis.prior_mean),
+        nuis_std=np.ascontiguousarray(nuis.prior_std),
     )
-    guess = InitialGuess(float(ceil_h), float(ceil_albedo), facet_range, facet_albedo)
+    guess = InitialGuess(float(ceil_h), float(ceil_albedo), facet_range, facet_albedo, nuis)
     return data, guess

@@ -29,7 +29,7 @@ from erti.forward import model_into, model_loglik, work_size
 from erti.inference.prior import PriorParams, _local, full_log_prior
 from erti.inference.state import State
 
-__all__ = ["LevelData", "Posterior"]
+__all__ = ["FitStatistics", "LevelData", "Posterior"]
 
 
 class LevelData(NamedTuple):
@@ -63,6 +63,19 @@ class LevelData(NamedTuple):
     log_candidates : ndarray of shape (L, G)
         Log probabilities of the birth-range distribution of each wedge (each row
         normalised).
+    nuis_basis : ndarray of shape (L, J, T)
+        Linear nuisance columns ``B_k`` (:mod:`erti.inference.nuisance`); ``J = 0`` (or
+        the default shape (0, 0, 0)) = none.
+    nuis_bw : ndarray of shape (L, J, T)
+        ``W_k B_k``.
+    nuis_a_inv : ndarray of shape (L, J, J)
+        ``(B_k' W_k B_k + S_k^-1)^-1``.
+    nuis_b0 : ndarray of shape (L, J)
+        ``B_k' W_k y_k + S_k^-1 mu_k``.
+    nuis_const : ndarray of shape (L,)
+        ``-1/2 mu_k' S_k^-1 mu_k - 1/2 log|S_k| - 1/2 log|A_k|`` (docs/model.md, N.3).
+    nuis_mean, nuis_std : ndarray of shape (L, J)
+        Prior ``mu_k`` and the square roots of the (diagonal) ``S_k``.
     """
 
     y: np.ndarray
@@ -81,6 +94,18 @@ class LevelData(NamedTuple):
     range_step_m: float
     num_cells: int
     log_candidates: np.ndarray
+    nuis_basis: np.ndarray = np.zeros((0, 0, 0))
+    nuis_bw: np.ndarray = np.zeros((0, 0, 0))
+    nuis_a_inv: np.ndarray = np.zeros((0, 0, 0))
+    nuis_b0: np.ndarray = np.zeros((0, 0))
+    nuis_const: np.ndarray = np.zeros(0)
+    nuis_mean: np.ndarray = np.zeros((0, 0))
+    nuis_std: np.ndarray = np.zeros((0, 0))
+
+    @property
+    def num_nuisance(self) -> int:
+        """``J``, the number of linear nuisance columns per wedge."""
+        return int(self.nuis_b0.shape[1]) if self.nuis_b0.shape[0] else 0
 
     @property
     def num_wedges(self) -> int:
@@ -125,9 +150,36 @@ def _wedge_gaussian(
     return model_loglik(model, phys, nk, ceil_h, ceil_a, g, t0, bw, irf, y, w, gain, work)
 
 
+@numba.njit(cache=True, fastmath=True)
+def _nuisance_gain(bw, a_inv, b0, const, model, gain, scratch):
+    """The marginalised nuisance terms' part of the log-likelihood (docs/model.md, N.3).
+
+    ``b = b0 - gain B'W u`` (``J`` dot products), returns ``const + 1/2 b' A^-1 b``.
+    ``scratch`` holds at least ``J`` floats.
+    """
+    J = b0.shape[0]
+    T = model.shape[0]
+    for j in range(J):
+        c = 0.0
+        for t in range(T):
+            c += bw[j, t] * model[t]
+        scratch[j] = b0[j] - gain * c
+    q = 0.0
+    for i in range(J):
+        row = 0.0
+        for j in range(J):
+            row += a_inv[i, j] * scratch[j]
+        q += scratch[i] * row
+    return const + 0.5 * q
+
+
 @numba.njit(cache=True)
 def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, work):
     """Gaussian log-likelihood of wedge ``k`` of the level data ``d`` (compiled).
+
+    With nuisance columns (``d.nuis_b0`` non-empty) it is the likelihood with their
+    amplitudes marginalised analytically (docs/model.md, N.3), up to the same constant
+    as without them.
 
     The one seam between the sampler loops and the likelihood: both the compiled loop
     (:mod:`erti.inference.compiled`) and :meth:`Posterior.wedge_loglik` call it, so a
@@ -149,7 +201,7 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
     phys, model, work : ndarray
         Scratch arrays (facet rows in physical units, the model, forward-model work).
     """
-    return _wedge_gaussian(
+    ll = _wedge_gaussian(
         rows,
         nk,
         ceil_h,
@@ -168,6 +220,45 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
         model,
         work,
     )
+    if d.nuis_b0.shape[0] > 0 and d.nuis_b0.shape[1] > 0:
+        # the forward model is done with ``work``: its head is free scratch here
+        ll += _nuisance_gain(
+            d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k], model, d.gain, work
+        )
+    return ll
+
+
+class FitStatistics(NamedTuple):
+    """Goodness of fit of a state, with the nuisance terms at their posterior mean.
+
+    Attributes
+    ----------
+    chi2 : ndarray of shape (L,)
+        ``sum_t w_kt (y_kt - e_kt)^2`` per wedge, ``e`` the expected difference
+        (facets, ceiling and nuisance terms), over the gated bins.
+    dof : ndarray of shape (L,)
+        Gated bins minus the wedge's parameters (4 per facet, one per nuisance column;
+        the two ceiling parameters shared out over the wedges).
+    residuals : ndarray of shape (L, T)
+        Normalised residuals ``(y - e) sqrt(w)`` (0 outside the gate).
+    nuisance : ndarray of shape (L, J)
+        Posterior means of the nuisance amplitudes.
+    """
+
+    chi2: np.ndarray
+    dof: np.ndarray
+    residuals: np.ndarray
+    nuisance: np.ndarray
+
+    @property
+    def chi2_per_dof(self) -> np.ndarray:
+        """ndarray (L,): ``chi2 / dof`` per wedge."""
+        return self.chi2 / np.maximum(self.dof, 1.0)
+
+    @property
+    def overall(self) -> float:
+        """``sum chi2 / sum dof`` over the wedges."""
+        return float(self.chi2.sum() / max(float(self.dof.sum()), 1.0))
 
 
 def log_bessel_i(order: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -291,7 +382,51 @@ class Posterior:
                 )
             )
         mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
-        return self._skellam(k, mean)
+        if self.data.num_nuisance == 0:
+            return self._skellam(k, mean)
+        # Nuisance amplitudes profiled at their conditional (Gaussian-approximation)
+        # posterior mean; their Gaussian log prior is added (docs/model.md, N.4).
+        beta = self.nuisance_mean(k, mean)
+        d = self.data
+        total = mean + beta @ d.nuis_basis[k]
+        return self._skellam(k, total) + self._nuisance_log_prior(k, beta)
+
+    def nuisance_mean(self, k: int, mean: np.ndarray) -> np.ndarray:
+        """Posterior mean ``A^-1 (B'W (y - mean) + S^-1 mu)`` of wedge ``k``'s nuisance
+        amplitudes given the facet model ``mean = gain * u`` (ndarray (T,)).
+
+        Returns
+        -------
+        ndarray of shape (J,)
+        """
+        d = self.data
+        if d.num_nuisance == 0:
+            return np.zeros(0)
+        b = d.nuis_b0[k] - d.nuis_bw[k] @ mean
+        return d.nuis_a_inv[k] @ b
+
+    def _nuisance_log_prior(self, k: int, beta: np.ndarray) -> float:
+        """``-1/2 sum_j (beta_j - mu_kj)^2 / s_kj^2``."""
+        d = self.data
+        return float(-0.5 * np.sum(((beta - d.nuis_mean[k]) / d.nuis_std[k]) ** 2))
+
+    def wedge_fit(
+        self, k: int, rows: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Expected difference of wedge ``k`` with the nuisance terms at their posterior mean.
+
+        Returns
+        -------
+        expected : ndarray of shape (T,)
+            ``gain u_k + B_k beta_hat`` (counts).
+        beta : ndarray of shape (J,)
+            The nuisance amplitudes' posterior mean.
+        """
+        mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
+        beta = self.nuisance_mean(k, mean)
+        if beta.size:
+            mean = mean + beta @ self.data.nuis_basis[k]
+        return mean, beta
 
     def _geometry(self, k: int, ceiling_height_m: float, ceiling_albedo: float) -> tuple:
         """The forward-model arguments of wedge ``k`` shared by the kernels."""
@@ -316,6 +451,23 @@ class Posterior:
         x = 2.0 * np.sqrt(mu_u * mu_l)
         lp = -(mu_u + mu_l) + 0.5 * y * np.log(mu_u / mu_l) + log_bessel_i(np.abs(y), x)
         return float(np.sum(lp))
+
+    def fit_statistics(self, state: State) -> FitStatistics:
+        """Per-wedge chi^2, degrees of freedom and normalised residuals of ``state``."""
+        d = self.data
+        L, T = d.y.shape
+        J = d.num_nuisance
+        chi2, dof = np.zeros(L), np.zeros(L)
+        resid, beta = np.zeros((L, T)), np.zeros((L, J))
+        for k in range(L):
+            nk = int(state.n[k])
+            e, b = self.wedge_fit(k, state.F[k, :nk], state.ceiling_height_m, state.ceiling_albedo)
+            z = (d.y[k] - e) * np.sqrt(d.inv_var[k])
+            resid[k] = z
+            chi2[k] = float(np.sum(z * z))
+            dof[k] = float(np.count_nonzero(d.inv_var[k])) - 4 * nk - J - 2.0 / L
+            beta[k] = b
+        return FitStatistics(chi2, dof, resid, beta)
 
     # --- prior ----------------------------------------------------------------------
     def ceiling_log_prior(self, height_m: float, albedo: float) -> float:

@@ -364,6 +364,9 @@ def _result(
         irf_fwhm = s.irf_fwhm_s
     settings = s.to_dict()
     settings["seed"] = seed
+    fit = post.fit_statistics(state)  # goodness of fit, nuisance terms at posterior mean
+    nuisance = levels[-1][1].nuisance
+    notes = list(notes) + [f"nuisance term left out: {n}" for n in nuisance.notes]
     return Reconstruction(
         input=os.path.basename(measurement.provenance.source),
         wedges=wedges,
@@ -383,6 +386,7 @@ def _result(
             "range_step_m": float(d.range_step_m),
             "likelihood": s.likelihood,
             "spots_left_out": [0] if offset else [],
+            "nuisance": {"terms": list(nuisance.names), **nuisance.estimates},
         },
         diagnostics={
             "rhat": rhat,
@@ -399,5 +403,11 @@ def _result(
                 for dd, _ in levels
             ],
             "notes": notes,
+            "fit": {
+                "chi2_per_dof": fit.overall,
+                "wedge_chi2_per_dof": [float(x) for x in fit.chi2_per_dof],
+                "wedge_chi2": [float(x) for x in fit.chi2],
+                "wedge_dof": [float(x) for x in fit.dof],
+            },
         },
     )

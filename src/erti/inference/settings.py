@@ -63,6 +63,18 @@ class ReconstructionSettings:
     drop_corrupted_first_wedge : bool
         Detect a first difference corrupted by the wall edge and leave it out.
 
+    Nuisance terms (docs/model.md, "Nuisance terms"; linear, marginalised analytically)
+    ---------------------------------------------------------------------------------
+    pedestal : bool
+        A flat level per wedge, prior tied to the wedge's mean difference by the
+        fraction measured in the pre-hidden window.
+    late_light : bool
+        A per-wedge amplitude of ceiling-like light not cut off behind walls, from the
+        data's ceiling onset with the radial fall-off measured on the data.
+    visible_shift : bool
+        The derivative of the visible-side light per wedge (the visible scene's
+        per-spot delay), prior centred on the delays measured on the histograms.
+
     Prior (marked point process, erti-model.md section 4)
     ------------------------------------------------------
     facets_per_wedge : float
@@ -146,6 +158,10 @@ class ReconstructionSettings:
     likelihood: str = "gaussian"
     drop_corrupted_first_wedge: bool = True
 
+    pedestal: bool = True
+    late_light: bool = True
+    visible_shift: bool = True
+
     facets_per_wedge: float = 1.0
     area_interaction: float = 2.0
     box_half_range_m: float = 0.4
@@ -204,6 +220,8 @@ class ReconstructionSettings:
         need(self.width_factor > 0, "width_factor", "> 0")
         need(self.irf_fwhm_s is None or self.irf_fwhm_s >= 0, "irf_fwhm_s", ">= 0 or null")
         need(self.likelihood in ("gaussian", "skellam"), "likelihood", "'gaussian' or 'skellam'")
+        for key in ("drop_corrupted_first_wedge", "pedestal", "late_light", "visible_shift"):
+            need(isinstance(getattr(self, key), bool), key, "true or false")
         for key in (
             "facets_per_wedge",
             "box_half_range_m",

@@ -1,0 +1,347 @@
+"""Linear nuisance terms of the likelihood: what the instrument adds to each wedge.
+
+The facet model explains the light of the hidden wedges. The 2020 measurements carry
+more (docs/model.md, "Nuisance terms"; measured by ``studies/nuisance_evidence.py``):
+
+* a **pedestal**: a flat level in every wedge's difference, present from the moment the
+  gate opens (before any hidden surface can return light), a fixed fraction ``f`` of the
+  wedge's mean difference over the gate;
+* **late light**: light beyond the ceiling's onset that the single-bounce ceiling term
+  (cut off behind facets, falling as ``R^-7``) cannot make;
+* the **visible-side shift**: the visible scene's light reaches spot ``s`` at a delay
+  ``delta_s`` that grows over the scan, so differencing leaves
+  ``-(delta_{k+1} - delta_k) v'(t)`` (``v`` the common visible component).
+
+Each is a column ``B_k[:, j]`` of wedge ``k``'s nuisance basis with an amplitude
+``beta_kj ~ N(mu_kj, s_kj^2)`` that the likelihood marginalises analytically
+(:mod:`erti.inference.posterior`). This module estimates the columns and their priors at
+level setup, from the level's own data; nothing here is sampled.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from erti.constants import SPEED_OF_LIGHT_M_PER_S
+
+__all__ = [
+    "LATE_EXPONENT_BOUNDS",
+    "PRE_HIDDEN_WINDOW_M",
+    "NuisanceBasis",
+    "build_nuisance",
+    "marginal_terms",
+]
+
+_HALF_C = 0.5 * SPEED_OF_LIGHT_M_PER_S
+
+#: One-way range window (m) in which no hidden surface returns light in any 2020 room:
+#: after the gate opens (0.37-0.66 m) and before the nearest hidden surface (>= 1.0 m).
+#: Only the pedestal (and the visible-side residue) lives here.
+PRE_HIDDEN_WINDOW_M = (0.70, 0.90)
+
+#: Range (m) in which the late-light onset (the data's ceiling onset) is looked for.
+ONSET_SEARCH_M = (2.8, 5.0)
+
+#: Width of the boxes of the onset's step statistic (m).
+ONSET_BOX_M = 0.25
+
+#: Start of the late-light tail after the ceiling onset (m): the data's plateau of ceiling
+#: light spans ~0.4 m (3.84-4.2 m in every 2020 room); the tail is fitted beyond it.
+TAIL_START_M = 0.6
+
+#: Bounds of the late-light radial exponent fitted at setup (Lambertian ceiling: 7).
+LATE_EXPONENT_BOUNDS = (2.0, 10.0)
+
+
+class NuisanceBasis(NamedTuple):
+    """The nuisance columns of one level and their Gaussian priors.
+
+    Attributes
+    ----------
+    basis : ndarray of shape (L, J, T)
+        Column ``j`` of wedge ``k`` over the analysis bins (counts per unit amplitude);
+        zero outside the gate.
+    prior_mean, prior_std : ndarray of shape (L, J)
+        Prior of each amplitude ``beta_kj ~ N(mean, std^2)``.
+    names : tuple of str
+        ``J`` column names (``"pedestal"``, ``"late_light"``, ``"visible_shift"``).
+    estimates : dict
+        Setup estimates recorded in the result (plain data: floats and lists).
+    notes : tuple of str
+        Terms that were asked for but could not be estimated (and why).
+    """
+
+    basis: np.ndarray
+    prior_mean: np.ndarray
+    prior_std: np.ndarray
+    names: tuple
+    estimates: dict
+    notes: tuple
+
+
+def _robust_std(x: np.ndarray) -> float:
+    """1.4826 x the median absolute deviation about the median (0 for < 2 values)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size < 2:
+        return 0.0
+    return 1.4826 * float(np.median(np.abs(x - np.median(x))))
+
+
+def _smooth(x: np.ndarray, irf: np.ndarray) -> np.ndarray:
+    """``x`` blurred by the IRF (or a 3-tap binomial kernel without one), 'same'."""
+    kernel = irf if irf.size >= 3 else np.array([0.25, 0.5, 0.25])
+    return np.convolve(x, kernel, mode="same")
+
+
+def _gate_efficiency(counts, gate, window):
+    """The detector gate's relative efficiency per bin (1 inside, ramps at the edges).
+
+    The spots' summed counts in the pre-hidden window are pedestal and visible light
+    only; nowhere inside the gate does the total fall below ~90 % of that level except
+    where the gate opens and closes (measured on every 2020 file), so
+    ``eff(t) = clip(total(t) / (0.9 level), 0, 1)`` on the gate (eq. N.1).
+    """
+    total = counts.sum(axis=0).astype(float)
+    level = 0.9 * float(np.median(total[window]))
+    if not level > 0:
+        return gate.astype(float)
+    return np.where(gate, np.clip(total / level, 0.0, 1.0), 0.0)
+
+
+def _pedestal(y, inv_var, gate, centres_m, counts):
+    """Pedestal column, prior and the fitted fraction (None if not estimable)."""
+    window = gate & (centres_m >= PRE_HIDDEN_WINDOW_M[0]) & (centres_m <= PRE_HIDDEN_WINDOW_M[1])
+    if window.sum() < 2:
+        return None, "pedestal: the gate holds no bins in the pre-hidden window"
+    ybar = y[:, gate].mean(axis=1)  # (L,) mean difference over the gate
+    early = y[:, window].mean(axis=1)  # (L,) mean difference before hidden light
+    denom = float(np.sum(ybar**2))
+    if not denom > 0:
+        return None, "pedestal: the wedges hold no net signal"
+    # (N.1) least-squares fraction through the origin over wedges: early_k ~ f ybar_k
+    f = float(np.sum(early * ybar) / denom)
+    # Prior std per wedge: the spread of early_k - f ybar_k over wedges, less the noise
+    # of a window mean (sum of the window's variances / n^2), floored at that noise.
+    var_t = np.where(inv_var > 0, 1.0 / np.where(inv_var > 0, inv_var, 1.0), 0.0)
+    noise = np.sqrt(var_t[:, window].sum(axis=1)) / window.sum()
+    spread = _robust_std(early - f * ybar)
+    std = np.sqrt(np.maximum(spread**2 - np.median(noise) ** 2, 0.0) + noise**2)
+    col = _gate_efficiency(counts, gate, window)
+    est = {"fraction": f, "fraction_spread": spread / max(float(np.median(np.abs(ybar))), 1e-12)}
+    return (col, f * ybar, std, est), None
+
+
+def _late_light(y, inv_var, gate, centres_m, fixed, irf):
+    """Late-light column, prior and its onset/exponent (None if not estimable).
+
+    The column is a ceiling-like return not cut off behind walls,
+    ``h(R) = (R_on / R)^p`` for ``R >= R_on`` (0 before), blurred by the IRF, with the
+    onset ``R_on`` (the data's ceiling onset) and the exponent ``p`` measured on the
+    wedges' summed difference with ``fixed`` (L, T), the other terms' prior means, removed.
+    """
+    L, T = y.shape
+    if L < 2:
+        return None, "late light: one wedge only, the shared onset cannot be measured"
+    resid = np.where(gate[None, :], y - fixed, 0.0)
+    z = resid.sum(axis=0)
+    zs = _smooth(z, irf)
+    search = gate & (centres_m >= ONSET_SEARCH_M[0]) & (centres_m <= ONSET_SEARCH_M[1])
+    if search.sum() < 5:
+        return None, "late light: the gate does not cover the ceiling onset"
+    # the onset is the largest step of the summed difference between two boxes of
+    # ONSET_BOX_M on either side: a wide step statistic ignores the narrow bipolar
+    # residue of the visible-side shift (e.g. at 3.04 m in the 2020 rooms)
+    step_m = float(centres_m[1] - centres_m[0])
+    n = max(2, int(round(ONSET_BOX_M / step_m)))
+    csum = np.concatenate([[0.0], np.cumsum(zs)])
+    idx = np.flatnonzero(search)
+    idx = idx[(idx >= n) & (idx + n <= T)]
+    if idx.size == 0:
+        return None, "late light: the gate does not cover the ceiling onset"
+    after = (csum[idx + n] - csum[idx]) / n
+    before = (csum[idx] - csum[idx - n]) / n
+    i_on = int(idx[np.argmax(after - before)])
+    r_on = float(centres_m[i_on])
+    # exponent from the tail: log-log slope of the summed difference beyond the plateau
+    gate_hi = float(centres_m[gate][-1])
+    tail = gate & (centres_m > r_on + TAIL_START_M) & (centres_m < gate_hi - 0.3) & (zs > 0)
+    if tail.sum() < 5:
+        return None, "late light: no tail beyond the ceiling onset inside the gate"
+    slope = np.polyfit(np.log(centres_m[tail]), np.log(zs[tail]), 1)[0]
+    p = float(np.clip(-slope, *LATE_EXPONENT_BOUNDS))
+    # (N.2) the tail beyond the plateau, reached by a linear ramp over the plateau
+    r_t = r_on + TAIL_START_M
+    ramp = np.clip((centres_m - r_on) / TAIL_START_M, 0.0, 1.0)
+    shape = ramp * (r_t / np.maximum(centres_m, r_t)) ** p
+    col = np.where(gate, _smooth(shape, irf), 0.0)
+    # prior of the amplitudes: per-wedge least squares beyond the plateau, where
+    # walls rarely stand; mean = their median, std = their robust spread (wide)
+    fit = gate & (centres_m > r_on + 0.4)
+    num = (resid[:, fit] * inv_var[:, fit]) @ col[fit]
+    den = (inv_var[:, fit] * col[fit] ** 2).sum(axis=1)
+    amp = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    mean = float(np.median(amp))
+    std = max(_robust_std(amp), 0.5 * abs(mean), 1e-9)
+    est = {"onset_m": r_on, "exponent": p, "amplitude_median": mean}
+    return (col, np.full(L, mean), np.full(L, std), est), None
+
+
+def _visible_shift(counts, gate, bin_width_s, irf):
+    """Visible-shift columns ``v'(t)`` per wedge, the prior, and per-spot delays.
+
+    ``v`` is the first spot's histogram (it sees almost no hidden light), smoothed by
+    the IRF. Each spot's delay ``delta_s`` is the least-squares coefficient of
+    ``m_s - a_s v ~ -a_s delta_s v'`` in a window of +-40 bins about the visible
+    feature where ``|v'|`` peaks (hidden light varies slowly there); the wedge's
+    column is ``v'`` with amplitude ``-(delta_{k+1} - delta_k)`` (s).
+    """
+    S = counts.shape[0]
+    if S < 3:
+        return None, "visible shift: fewer than three spots"
+    v = _smooth(counts[0].astype(float), irf)
+    dv = np.gradient(v) / bin_width_s  # counts per second
+    g = np.flatnonzero(gate)
+    if g.size < 100:
+        return None, "visible shift: the gate is too short"
+    # the strongest visible feature, away from the gate edges
+    inner = np.zeros_like(gate)
+    inner[g[0] + 40 : g[-1] - 40] = True
+    if not np.any(dv[inner] != 0):
+        return None, "visible shift: the first spot holds no visible-side light"
+    i0 = int(np.flatnonzero(inner)[np.argmax(np.abs(dv[inner]))])
+    win = slice(i0 - 40, i0 + 41)
+    X = np.stack([v[win], dv[win], np.ones(81)], axis=1)
+    delays = np.zeros(S)
+    for s in range(S):
+        coef = np.linalg.lstsq(X, counts[s, win].astype(float), rcond=None)[0]
+        a = coef[0]
+        delays[s] = -coef[1] / a if a > 0 else 0.0
+    steps = np.diff(delays)  # (L,) delta_{k+1} - delta_k
+    # the steps vary smoothly over the scan: trend by a running median of 5, prior std
+    # the robust spread about it (floored at 0.2 ps)
+    trend = np.array(
+        [np.median(steps[max(0, k - 2) : k + 3]) for k in range(steps.size)], dtype=float
+    )
+    std = max(_robust_std(steps - trend), 2e-13)
+    col = np.where(gate, dv, 0.0)
+    est = {
+        "delay_s": [float(x) for x in delays - delays[0]],
+        "feature_range_m": float(_HALF_C * (i0 + 0.5) * bin_width_s),
+        "step_std_s": std,
+    }
+    return (col, -trend, np.full(steps.size, std), est), None
+
+
+def build_nuisance(
+    counts: np.ndarray,
+    y: np.ndarray,
+    inv_var: np.ndarray,
+    gate: np.ndarray,
+    centres_m: np.ndarray,
+    bin_width_s: float,
+    irf: np.ndarray,
+    *,
+    pedestal: bool,
+    late_light: bool,
+    visible_shift: bool,
+) -> NuisanceBasis:
+    """Estimate the enabled nuisance columns of one level from its data.
+
+    Parameters
+    ----------
+    counts : ndarray of shape (L + 1, T)
+        The level's spot histograms (after rebinning).
+    y, inv_var : ndarray of shape (L, T)
+        Differences and their inverse variances (zero outside the gate).
+    gate : ndarray of shape (T,), bool
+    centres_m : ndarray of shape (T,)
+        One-way range of each bin centre (m).
+    bin_width_s : float
+    irf : ndarray
+        Analysis-bin IRF (shape (0,) = none).
+    pedestal, late_light, visible_shift : bool
+        Which terms to estimate.
+
+    Returns
+    -------
+    NuisanceBasis
+        A term that cannot be estimated on this data is left out with a note.
+    """
+    L, T = y.shape
+    cols, means, stds, names, notes = [], [], [], [], []
+    estimates: dict = {}
+    fixed = np.zeros((L, T))  # prior-mean contribution of the terms estimated so far
+
+    def add(name, out):
+        col, mean, std, est = out
+        cols.append(np.broadcast_to(col, (L, T)))
+        means.append(mean)
+        stds.append(std)
+        names.append(name)
+        estimates[name] = est
+        fixed[:] += mean[:, None] * col
+
+    if pedestal:
+        out, note = _pedestal(y, inv_var, gate, centres_m, counts)
+        add("pedestal", out) if out is not None else notes.append(note)
+    if visible_shift:
+        out, note = _visible_shift(counts, gate, bin_width_s, irf)
+        add("visible_shift", out) if out is not None else notes.append(note)
+    if late_light:
+        out, note = _late_light(y, inv_var, gate, centres_m, fixed, irf)
+        add("late_light", out) if out is not None else notes.append(note)
+    J = len(cols)
+    basis = np.zeros((L, J, T))
+    for j, c in enumerate(cols):
+        basis[:, j, :] = c
+    return NuisanceBasis(
+        basis=basis,
+        prior_mean=np.stack(means, axis=1) if J else np.zeros((L, 0)),
+        prior_std=np.stack(stds, axis=1) if J else np.zeros((L, 0)),
+        names=tuple(names),
+        estimates=estimates,
+        notes=tuple(notes),
+    )
+
+
+def marginal_terms(
+    basis: np.ndarray, prior_mean: np.ndarray, prior_std: np.ndarray, y, inv_var
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Precomputed pieces of the marginal likelihood (docs/model.md, eq. N.3).
+
+    With ``W = diag(inv_var_k)``, ``S = diag(prior_std_k^2)``, ``mu = prior_mean_k``:
+    ``A = B'WB + S^-1``, ``b0 = B'Wy + S^-1 mu`` and
+    ``const = -1/2 mu'S^-1 mu - 1/2 log|S| - 1/2 log|A|``.
+
+    Returns
+    -------
+    bw : ndarray (L, J, T)
+        ``W B`` (column-wise), so that ``B'W u`` is ``J`` dot products.
+    a_inv : ndarray (L, J, J)
+        ``A^-1``.
+    b0 : ndarray (L, J)
+    const : ndarray (L,)
+    """
+    L, J, T = basis.shape
+    bw = np.ascontiguousarray(basis * inv_var[:, None, :])
+    a_inv = np.zeros((L, J, J))
+    b0 = np.zeros((L, J))
+    const = np.zeros(L)
+    for k in range(L):
+        if J == 0:
+            continue
+        s2 = prior_std[k] ** 2
+        A = basis[k] @ bw[k].T + np.diag(1.0 / s2)
+        chol = np.linalg.cholesky(A)
+        inv_chol = np.linalg.inv(chol)
+        a_inv[k] = inv_chol.T @ inv_chol
+        b0[k] = bw[k] @ y[k] + prior_mean[k] / s2
+        const[k] = (
+            -0.5 * float(np.sum(prior_mean[k] ** 2 / s2))
+            - 0.5 * float(np.sum(np.log(s2)))
+            - float(np.sum(np.log(np.diag(chol))))
+        )
+    return bw, a_inv, b0, const
