@@ -176,6 +176,8 @@ def assemble(
             a = acceptance.setdefault(kind, [0, 0])
             a[0] += acc
             a[1] += tot
+    fit = post.fit_statistics(state)  # goodness of fit, nuisance terms at posterior mean
+    nuisance = prepared.levels[-1][1].nuisance
     irf_fwhm = s.irf_fwhm_s if measurement.irf is None and s.irf_fwhm_s else None
     settings = s.to_dict()
     settings["seed"] = seed
@@ -191,11 +193,19 @@ def assemble(
         range_step_m=float(d.range_step_m),
         likelihood=s.likelihood,
         spots_left_out=(0,) if offset else (),
+        extra={"nuisance": {"terms": list(nuisance.names), **nuisance.estimates}}
+        if nuisance is not None
+        else {},
     )
-    notes = list(prepared.notes) + [
-        f"wedge {int(d.wedge_index[k]) + offset}: posterior means did not fit, MAP values reported"
-        for k in fs.fallback
-    ]
+    notes = (
+        list(prepared.notes)
+        + [f"nuisance term left out: {n}" for n in (nuisance.notes if nuisance is not None else ())]
+        + [
+            f"wedge {int(d.wedge_index[k]) + offset}: posterior means did not fit, "
+            "MAP values reported"
+            for k in fs.fallback
+        ]
+    )
     diagnostics = {
         "rhat": {k: v.rhat for k, v in scalars.items()},
         "ess_bulk": {k: v.ess_bulk for k, v in scalars.items()},
@@ -215,6 +225,12 @@ def assemble(
             for dd, _ in prepared.levels
         ],
         "notes": notes,
+        "fit": {
+            "chi2_per_dof": fit.overall,
+            "wedge_chi2_per_dof": [float(x) for x in fit.chi2_per_dof],
+            "wedge_chi2": [float(x) for x in fit.chi2],
+            "wedge_dof": [float(x) for x in fit.dof],
+        },
     }
     return Reconstruction(
         input=os.path.basename(measurement.provenance.source),
