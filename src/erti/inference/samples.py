@@ -12,7 +12,7 @@ import numpy as np
 
 from erti.inference.posterior import Posterior
 from erti.inference.sampler import ChainResult
-from erti.inference.summary import physical_rows
+from erti.inference.transforms import physical_rows
 from erti.io.samples import ChainSamples, write_samples_file
 
 __all__ = ["write_samples"]
@@ -30,7 +30,7 @@ def write_samples(
             np.concatenate([idx for idx, _ in ch.samples]) if ch.samples else np.zeros(0, np.int64)
         )
         rows = [
-            physical_rows(r, post, float(ch.trace_ceiling[s, 0]))
+            physical_rows(r, post.grid, float(ch.trace_ceiling[s, 0]))
             for s, (_, r) in enumerate(ch.samples)
         ]
         chain_arrays.append(

@@ -17,12 +17,14 @@ from typing import Any
 from erti.errors import ErtiError
 from erti.limits import short_repr
 
-__all__ = ["ReconstructionSettings", "load_settings"]
+__all__ = ["MAX_CHAINS", "PRESETS", "ReconstructionSettings", "load_settings", "preset_settings"]
+
+#: Largest ``chains`` accepted.
+MAX_CHAINS = 64
 
 #: Bounds on the sampler's budget and the range grid (docs/limits.md): beyond them a
 #: run would take days or the range grid would not fit in memory.
 MAX_ITERATIONS = 10_000_000
-MAX_CHAINS = 64
 MIN_RANGE_STEP_M = 1e-4
 MAX_RANGE_M = 1000.0
 MAX_WIDTH_FACTOR = 10.0
@@ -44,8 +46,9 @@ class ReconstructionSettings:
     levels : int
         Resolution levels: 2 = coarse (adjacent spot pairs summed) then fine; 1 = fine only.
     move_weights : dict
-        Relative frequency of each move class: ``birth_death``, ``dilate_erode``,
-        ``shift``, ``mark``, ``ceiling``.
+        Relative frequency of each registered move (:data:`erti.inference.moves.MOVES`):
+        ``birth_death``, ``dilate_erode``, ``shift``, ``mark``, ``ceiling``; moves are
+        listed in this order.
     thin : int
         Keep one posterior sample every ``thin * num_wedges`` moves after burn-in.
 
@@ -70,6 +73,18 @@ class ReconstructionSettings:
         ``"skellam"`` (exact).
     drop_corrupted_first_wedge : bool
         Detect a first difference corrupted by the wall edge and leave it out.
+
+    Nuisance terms (docs/model.md, "Nuisance terms"; linear, marginalised analytically)
+    ---------------------------------------------------------------------------------
+    pedestal : bool
+        A flat level per wedge, prior tied to the wedge's mean difference by the
+        fraction measured in the pre-hidden window.
+    late_light : bool
+        A per-wedge amplitude of ceiling-like light not cut off behind walls, from the
+        data's ceiling onset with the radial fall-off measured on the data.
+    visible_shift : bool
+        The derivative of the visible-side light per wedge (the visible scene's
+        per-spot delay), prior centred on the delays measured on the histograms.
 
     Prior (marked point process, docs/inference.md section 3)
     ------------------------------------------------------
@@ -110,6 +125,8 @@ class ReconstructionSettings:
         Half width of the uniform range offset of a dilate move from its parent (m).
     mark_step_std : float
         Random-walk std of a mark move in transformed units (log albedo, log height, o).
+    mark_flip_probability : float
+        Probability that a mark move flips the orientation's sign instead of a step.
     ceiling_step_std : float
         Random-walk std of log ceiling height and log albedo.
     candidate_floor : float
@@ -154,6 +171,10 @@ class ReconstructionSettings:
     likelihood: str = "gaussian"
     drop_corrupted_first_wedge: bool = True
 
+    pedestal: bool = True
+    late_light: bool = True
+    visible_shift: bool = True
+
     facets_per_wedge: float = 1.0
     area_interaction: float = 2.0
     box_half_range_m: float = 0.4
@@ -176,6 +197,7 @@ class ReconstructionSettings:
     shift_std_m: float = 0.02
     dilate_offset_m: float = 0.15
     mark_step_std: float = 0.15
+    mark_flip_probability: float = 0.1
     ceiling_step_std: float = 0.02
     candidate_floor: float = 0.05
 
@@ -257,6 +279,8 @@ class ReconstructionSettings:
         if number("irf_fwhm_s", allow_none=True):
             need(0 <= self.irf_fwhm_s <= 1e-8, "irf_fwhm_s", "in [0, 1e-8] s or null")
         need(self.likelihood in ("gaussian", "skellam"), "likelihood", "'gaussian' or 'skellam'")
+        for key in ("drop_corrupted_first_wedge", "pedestal", "late_light", "visible_shift"):
+            need(isinstance(getattr(self, key), bool), key, "true or false")
         for key in (
             "facets_per_wedge",
             "box_half_range_m",
@@ -300,9 +324,13 @@ class ReconstructionSettings:
         need(0 < self.candidate_floor <= 1, "candidate_floor", "in (0, 1]")
         need(self.min_height_m >= 0, "min_height_m", ">= 0")
         need(self.min_delta_loglik >= 0, "min_delta_loglik", ">= 0")
+        number("mark_flip_probability")
+        need(0 <= self.mark_flip_probability <= 1, "mark_flip_probability", "in [0, 1]")
         if not isinstance(self.move_weights, dict):
             raise ErtiError(f"{source}: move_weights must be a mapping")
-        allowed = {"birth_death", "dilate_erode", "shift", "mark", "ceiling"}
+        from erti.inference.moves import MOVES  # the registry of moves
+
+        allowed = set(MOVES)
         for key, value in self.move_weights.items():
             if key not in allowed:
                 raise ErtiError(
@@ -406,3 +434,26 @@ def load_settings(path: str | os.PathLike) -> ReconstructionSettings:
     else:
         d = parse_yaml(text, str(path))
     return ReconstructionSettings.from_mapping(d, source=str(path))
+
+
+#: Named settings (``erti reconstruct --preset NAME``): changes from the defaults.
+#: ``default`` is the defaults; ``fast`` trades sampling for speed (one resolution
+#: level, a shorter run), measured in docs/inference.md.
+PRESETS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "fast": {"levels": 1, "iterations": 600, "chains": 2},
+}
+
+
+def preset_settings(name: str, changes: dict[str, Any] | None = None) -> ReconstructionSettings:
+    """The settings of preset ``name`` (:data:`PRESETS`), with ``changes`` on top.
+
+    Raises
+    ------
+    ErtiError
+        Unknown preset, or an impossible change.
+    """
+    if name not in PRESETS:
+        raise ErtiError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
+    merged = {**PRESETS[name], **(changes or {})}
+    return ReconstructionSettings.from_mapping(merged, source=f"preset {name}")
