@@ -374,7 +374,15 @@ def _depth(value: Any, key: str) -> None:
 
 
 #: Types of the ``model`` entries that plotting and the report read.
-_MODEL_NUMBERS = ("gain", "bin_width_s", "first_bin_s", "width_factor", "irf_fwhm_s")
+_MODEL_NUMBERS = (
+    "gain",
+    "bin_width_s",
+    "first_bin_s",
+    "width_factor",
+    "irf_fwhm_s",
+    "min_range_m",
+    "range_step_m",
+)
 
 
 def _check_model(model: dict) -> None:
@@ -391,9 +399,23 @@ def _check_model(model: dict) -> None:
         rebin = _integer(model["time_rebin"], "model.time_rebin", 1)
         if rebin > 1024:
             raise _Bad(f"model.time_rebin must be at most 1024, got {rebin}")
-    for key in ("spots_left_out", "irf_from_measurement"):
-        if model.get(key) is not None and not isinstance(model[key], (bool, int, list)):
-            raise _Bad(f"model.{key} must be true/false, got {short_repr(model[key])}")
+    if model.get("irf_from_measurement") is not None and not isinstance(
+        model["irf_from_measurement"], bool
+    ):
+        raise _Bad(
+            f"model.irf_from_measurement must be true/false, "
+            f"got {short_repr(model['irf_from_measurement'])}"
+        )
+    if model.get("likelihood") is not None and not isinstance(model["likelihood"], str):
+        raise _Bad(f"model.likelihood must be a string, got {short_repr(model['likelihood'])}")
+    left_out = model.get("spots_left_out")
+    if left_out is not None:
+        if not isinstance(left_out, list):
+            raise _Bad(
+                f"model.spots_left_out must be a list of spot indices, got {short_repr(left_out)}"
+            )
+        for i, spot in enumerate(left_out):
+            _integer(spot, f"model.spots_left_out[{i}]")
 
 
 def _parse_facet(f: Any, i: int, indices: set[int]) -> FacetEstimate:

@@ -130,6 +130,8 @@ def _with(path: tuple, value) -> dict:
         (("ceiling", "height_m"), -2.5, "ceiling.height_m must lie in"),
         (("wedges", 0, "theta_min_rad"), 3.12, "theta_min_rad 3.12 must be below"),
         (("settings",), [1, 2], "settings must be an object"),
+        (("model",), {"spots_left_out": "abc"}, "model.spots_left_out must be a list"),
+        (("model",), {"irf_from_measurement": "yes"}, "irf_from_measurement must be true/false"),
         (
             ("wedges",),
             [

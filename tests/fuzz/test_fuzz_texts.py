@@ -267,6 +267,9 @@ _BAD_RESULT = {
     ("model", "time_rebin"): [0, 2.5, "4", 10**6],
     ("model", "width_factor"): [-1, 1e300],
     ("model", "bin_width_s"): [0, -1, "x"],
+    ("model", "spots_left_out"): ["abc", [1.5], True, [-1]],
+    ("model", "likelihood"): [3],
+    ("model", "irf_from_measurement"): ["yes"],
     ("diagnostics",): [[1], 7],
     ("diagnostics", "rhat"): [[1.0, 2.0], "x"],
 }
