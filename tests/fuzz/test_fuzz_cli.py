@@ -20,7 +20,7 @@ from harness import CASES, check_refused, erti_executable
 from hypothesis import given
 from hypothesis import strategies as st
 from profiles import fast, slow
-from test_fuzz_files import _folder, _measurement, _valid_result
+from test_fuzz_files import _measurement, _valid_result, case_folder
 
 from erti.io.hdf5 import write_measurement
 
@@ -153,9 +153,9 @@ def _argv(case, folder: Path, files: dict[str, Path]) -> list[str]:
 
 
 def _check_argv(case, *, real_process: bool = False) -> None:
-    folder = _folder()
-    files = _inputs(folder)
-    check_refused(_argv(case, folder, files), folder, "argv", subprocess_run=real_process)
+    with case_folder() as folder:
+        files = _inputs(folder)
+        check_refused(_argv(case, folder, files), folder, "argv", subprocess_run=real_process)
 
 
 @fast(80)

@@ -9,6 +9,7 @@ written or changed). A pre-existing output file sits in the folder of every case
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import struct
@@ -44,11 +45,14 @@ def _measurement() -> Measurement:
     )
 
 
-def _folder() -> Path:
-    """A fresh folder with a pre-existing output file that must survive every case."""
-    folder = Path(tempfile.mkdtemp(prefix="erti-fuzz-"))
-    (folder / "out.json").write_bytes(b'{"precious": true}\n')
-    return folder
+@contextlib.contextmanager
+def case_folder():
+    """A fresh folder with a pre-existing output file that must survive the case;
+    removed afterwards."""
+    with tempfile.TemporaryDirectory(prefix="erti-fuzz-") as tmp:
+        folder = Path(tmp)
+        (folder / "out.json").write_bytes(b'{"precious": true}\n')
+        yield folder
 
 
 def _valid_result() -> dict:
@@ -178,15 +182,15 @@ def _mat_bytes(d: dict) -> bytearray:
 
 def _check_mat(case) -> None:
     defect, d, raw, argv = case
-    folder = _folder()
-    path = folder / "m.mat"
-    if raw is not None:
-        path.write_bytes(raw)
-    else:
-        scipy.io.savemat(path, d)
-    command = [["info", str(path)], ["reconstruct", str(path), "-o", str(folder / "out.json")]]
-    for cmd in command:
-        check_refused([*cmd, *argv], folder, "mat")
+    with case_folder() as folder:
+        path = folder / "m.mat"
+        if raw is not None:
+            path.write_bytes(raw)
+        else:
+            scipy.io.savemat(path, d)
+        out = str(folder / "out.json")
+        for cmd in (["info", str(path)], ["reconstruct", str(path), "-o", out]):
+            check_refused([*cmd, *argv], folder, "mat")
 
 
 @fast(60)
@@ -337,12 +341,12 @@ def _mutate_hdf5(path: Path, defect: str, detail) -> None:
 
 def _check_hdf5(case, measurement_file: Path) -> None:
     defect, detail = case
-    folder = _folder()
-    path = folder / "m.h5"
-    path.write_bytes(measurement_file.read_bytes())
-    _mutate_hdf5(path, defect, detail)
-    check_refused(["info", str(path)], folder, "hdf5")
-    check_refused(["reconstruct", str(path), "-o", str(folder / "out.json")], folder, "hdf5")
+    with case_folder() as folder:
+        path = folder / "m.h5"
+        path.write_bytes(measurement_file.read_bytes())
+        _mutate_hdf5(path, defect, detail)
+        check_refused(["info", str(path)], folder, "hdf5")
+        check_refused(["reconstruct", str(path), "-o", str(folder / "out.json")], folder, "hdf5")
 
 
 @fast(60)

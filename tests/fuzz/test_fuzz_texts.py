@@ -20,7 +20,7 @@ from harness import check_refused
 from hypothesis import given
 from hypothesis import strategies as st
 from profiles import fast, slow
-from test_fuzz_files import _folder, _measurement, _valid_result
+from test_fuzz_files import _measurement, _valid_result, case_folder
 
 from erti.io.hdf5 import write_measurement
 
@@ -113,15 +113,14 @@ def scene_cases(draw):
 
 def _check_scene(case) -> None:
     suffix, content = case
-    folder = _folder()
-    scene = folder / f"scene{suffix}"
-    if isinstance(content, bytes):
-        scene.write_bytes(content)
-    else:
-        scene.write_text(content, encoding="utf-8")
-    check_refused(
-        ["simulate", str(scene), "-o", str(folder / "out.h5"), "--seed", "1"], folder, "scene"
-    )
+    with case_folder() as folder:
+        scene = folder / f"scene{suffix}"
+        if isinstance(content, bytes):
+            scene.write_bytes(content)
+        else:
+            scene.write_text(content, encoding="utf-8")
+        argv = ["simulate", str(scene), "-o", str(folder / "out.h5"), "--seed", "1"]
+        check_refused(argv, folder, "scene")
 
 
 @fast(60)
@@ -206,14 +205,14 @@ def _toml(data: dict) -> str | None:
 
 def _check_config(case, measurement_file: Path) -> None:
     suffix, content = case
-    folder = _folder()
-    config = folder / f"settings{suffix}"
-    if isinstance(content, bytes):
-        config.write_bytes(content)
-    else:
-        config.write_text(content, encoding="utf-8")
-    argv = ["reconstruct", str(measurement_file), "--config", str(config)]
-    check_refused([*argv, "-o", str(folder / "out.json"), "--quiet"], folder, "config")
+    with case_folder() as folder:
+        config = folder / f"settings{suffix}"
+        if isinstance(content, bytes):
+            config.write_bytes(content)
+        else:
+            config.write_text(content, encoding="utf-8")
+        argv = ["reconstruct", str(measurement_file), "--config", str(config)]
+        check_refused([*argv, "-o", str(folder / "out.json"), "--quiet"], folder, "config")
 
 
 @pytest.fixture(scope="module")
@@ -310,16 +309,16 @@ def result_cases(draw):
 
 def _check_result(case) -> None:
     content, command = case
-    folder = _folder()
-    result = folder / "r.json"
-    result.write_bytes(content)
-    if command == "plot":
-        argv = ["plot", str(result), "-o", str(folder / "figures")]
-    elif command == "report":
-        argv = ["report", str(result), "-o", str(folder / "r.html")]
-    else:
-        argv = ["export", str(result), "-o", str(folder / f"room{command[6:]}")]
-    check_refused(argv, folder, "result")
+    with case_folder() as folder:
+        result = folder / "r.json"
+        result.write_bytes(content)
+        if command == "plot":
+            argv = ["plot", str(result), "-o", str(folder / "figures")]
+        elif command == "report":
+            argv = ["report", str(result), "-o", str(folder / "r.html")]
+        else:
+            argv = ["export", str(result), "-o", str(folder / f"room{command[6:]}")]
+        check_refused(argv, folder, "result")
 
 
 @fast(60)
