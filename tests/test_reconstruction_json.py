@@ -136,3 +136,20 @@ def test_bad_files(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(ErtiError, match="malformed JSON"):
         load_reconstruction(bad)
+
+
+def test_facet_diagnostics_round_trip_and_are_validated():
+    facet = FacetEstimate(
+        0, 1.5, 2.0, 0.9, 0.1, (-1.4, 0.2), (-1.5, 0.05), 0.97,
+        diagnostics={
+            "rhat": {"distance_m": 1.01, "height_m": None},
+            "ess_bulk": {"distance_m": 120.0},
+        },
+    )  # fmt: skip
+    r = Reconstruction("x.mat", (WedgeInfo(0, 3.0, 3.1),), None, (facet,), 0.0)
+    back = Reconstruction.from_dict(json.loads(json.dumps(r.to_dict())))
+    assert back == r and back.facets[0].diagnostics["rhat"]["height_m"] is None
+    d = r.to_dict()
+    d["facets"][0]["diagnostics"] = {"rhat": {"distance_m": "1.01"}}
+    with pytest.raises(ErtiError, match=r"facets\[0\]\.diagnostics\.rhat\.distance_m"):
+        Reconstruction.from_dict(d, source="r.json")

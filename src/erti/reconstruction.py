@@ -450,7 +450,23 @@ def _parse_facet(f: Any, i: int, indices: set[int]) -> FacetEstimate:
         ),
         std={k: _number(std.get(k, 0.0), f"{key}.std.{k}", 0.0) for k in _STD_KEYS},
         map={k: _number(marks[k], f"{key}.map.{k}", *bounds[k]) for k in _STD_KEYS if k in marks},
+        diagnostics=_facet_diagnostics(f.get("diagnostics"), f"{key}.diagnostics"),
     )
+
+
+def _facet_diagnostics(d: Any, key: str) -> dict[str, dict[str, float | None]]:
+    """A facet's ``diagnostics`` object: ``{statistic: {quantity: number or None}}``."""
+    if d is None:
+        return {}
+    d = _mapping(d, key)
+    out: dict[str, dict[str, float | None]] = {}
+    for name, values in d.items():
+        values = _mapping(values, f"{key}.{name}")
+        out[str(name)] = {
+            str(q): None if v is None else _number(v, f"{key}.{name}.{q}")
+            for q, v in values.items()
+        }
+    return out
 
 
 def _parse_reconstruction(cls, d: Any, source: str) -> Reconstruction:

@@ -259,6 +259,7 @@ _BAD_RESULT = {
     ("facets", 0, "std"): [[1], "x"],
     ("facets", 0, "std", "height_m"): [-0.1, "0.1"],
     ("facets", 0, "map"): [3],
+    ("facets", 0, "diagnostics"): ["x", {"rhat": "x"}, {"rhat": {"distance_m": "1"}}],
     ("runtime_s",): ["fast", -1],
     ("settings",): [[1, 2], "x", 3],
     ("model",): [[1], "x"],
