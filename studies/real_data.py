@@ -36,8 +36,8 @@ from erti.io.atomic import atomic_path
 from erti.io.read import read_measurement
 from erti.io.reference2020 import read_reference_reconstruction
 from erti.plotting import plot_fit, plot_measurement, plot_plan_view, plot_scene_3d
-from erti.reconstruction import Reconstruction, load_reconstruction
-from erti.simulate import builtin_scenes, load_scene
+from erti.reconstruction import FacetEstimate, Reconstruction, load_reconstruction
+from erti.simulate import builtin_scenes, load_scene, load_scene_file
 from erti.steps import step_heights, truth_step_groups
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -126,6 +126,180 @@ def _behind(result: Reconstruction, truth) -> tuple[int, int]:
             total += 1
             found += bool(d.size and np.min(np.abs(d - b)) <= 0.1)
     return found, total
+
+
+# --- the instrument's nuisance terms: before / after ------------------------------------
+#: Files of the before/after table: every 30 s file and the staircase's other dwells.
+TERM_FILES = tuple(f"{s}_30s" for s in SCENES) + ("staircase_10s", "staircase_20s", "staircase_60s")
+#: The configuration "before": the facet model alone (issue 7's starting point).
+TERMS_OFF = {"pedestal": False, "late_light": False, "visible_shift": False}
+#: Indices of the drawn (not surveyed) foam partitions in truth/staircase.yaml.
+FOAM_WALLS = (2, 3)
+FOAM_HEIGHT_M = 2.4384
+
+
+def _surveyed_nearest(truth, result: Reconstruction) -> dict[int, float]:
+    """Wedge -> nearest true surface (m), for wedges whose nearest surface is surveyed."""
+    from erti.evaluate import ray_distances
+
+    out = {}
+    for w in result.wedges:
+        h = ray_distances(truth, np.linspace(w.theta_min_rad, w.theta_max_rad, 64))
+        per = h.min(axis=1)
+        j = int(np.argmin(per))
+        if np.isfinite(per[j]) and j not in FOAM_WALLS:
+            out[w.index] = float(per[j])
+    return out
+
+
+def _truth_scores(result: Reconstruction, truth) -> dict:
+    """Nearest-surface agreement (10 cm) on surveyed wedges and the step heights."""
+    near = _surveyed_nearest(truth, result)
+    got = _nearest_m(result)
+    ok = [abs(got[k] - v) <= 0.10 for k, v in near.items() if k in got]
+    missing = sum(k not in got for k in near)
+    groups = truth_step_groups(truth, result)
+    steps = step_heights(result, list(groups.values()))
+    return {
+        "near_ok": int(sum(ok)),
+        "near_total": len(near),
+        "near_missing": missing,
+        "steps_m": [st.height_m for st in steps],
+        "steps_true_m": list(groups.keys()),
+    }
+
+
+def _nearest_m(result: Reconstruction) -> dict[int, float]:
+    """Wedge -> range of its nearest facet (m)."""
+    return {k: f.distance_m for k, f in _nearest(result).items()}
+
+
+def _wall_reach(result: Reconstruction) -> float:
+    """Median over wedges of the farthest facet's height over the ceiling height."""
+    if result.ceiling is None or not result.facets:
+        return math.nan
+    far: dict[int, FacetEstimate] = {}
+    for f in result.facets:
+        if f.wedge not in far or f.distance_m > far[f.wedge].distance_m:
+            far[f.wedge] = f
+    return float(np.median([f.height_m / result.ceiling.height_m for f in far.values()]))
+
+
+def _terms_runs(data_dir: Path, work_dir: Path, seed: int) -> dict:
+    """Reconstruct every TERM_FILES file with the nuisance terms off and at the defaults."""
+    off_cfg = work_dir / "terms_off.json"
+    with atomic_path(off_cfg) as tmp:
+        tmp.write_text(json.dumps(TERMS_OFF), encoding="utf-8")
+    runs = {}
+    for name in TERM_FILES:
+        path = data_dir / f"{name}.mat"
+        before_json = work_dir / f"{name}_terms_off.json"
+        if not (REUSE and before_json.is_file()):
+            _erti(
+                "reconstruct",
+                str(path),
+                "-o",
+                str(before_json),
+                "--seed",
+                str(seed),
+                "--config",
+                str(off_cfg),
+                "--quiet",
+            )
+        after_json = work_dir / f"{name}.json"
+        if not (REUSE and after_json.is_file()):
+            _erti("reconstruct", str(path), "-o", str(after_json), "--seed", str(seed), "--quiet")
+        runs[name] = (_load(before_json), _load(after_json))
+        b, a = runs[name]
+        print(
+            f"terms {name:20s} chi2/dof {b.diagnostics['fit']['chi2_per_dof']:.3f} -> "
+            f"{a.diagnostics['fit']['chi2_per_dof']:.3f}",
+            flush=True,
+        )
+    return runs
+
+
+def _chi2_cells(result: Reconstruction) -> tuple[str, str]:
+    fit = result.diagnostics.get("fit", {})
+    w = fit.get("wedge_chi2_per_dof") or [math.nan]
+    k = int(np.nanargmax(w))
+    return f"{fit.get('chi2_per_dof', math.nan):.3f}", f"{w[k]:.2f} (w{result.wedges[k].index})"
+
+
+def _terms_section(runs: dict, ref: Reconstruction, truth) -> list[str]:
+    """The before/after section of docs/results.md."""
+    L: list[str] = []
+    add = L.append
+    add("## The instrument's nuisance terms: before and after")
+    add("")
+    add(
+        "Issue 7: the real files hold light the facet model has no term for "
+        '(docs/model.md, "Nuisance terms"). *Before* = the facet model alone '
+        f"(`{json.dumps(TERMS_OFF)}`), *after* = the default settings (which terms are on by "
+        "default, and why, is in docs/model.md). Same seed, same budget. chi2/dof with the "
+        "nuisance terms at their posterior means (`diagnostics.fit` of the result); faint = "
+        f"albedo < {FAINT_ALBEDO_RATIO} x the file's median; wall reach = median over wedges "
+        "of the farthest facet's height / ceiling (1 = walls reported reaching the ceiling)."
+    )
+    add("")
+    add(
+        "| file | chi2/dof before | after | worst wedge before | after | ceiling before (m) "
+        "| after | faint before | after | wall reach before | after | pedestal fraction |"
+    )
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name, (b, a) in runs.items():
+        cb, wb = _chi2_cells(b)
+        ca, wa = _chi2_cells(a)
+        ped = a.model.get("nuisance", {}).get("pedestal", {}).get("fraction", math.nan)
+        add(
+            f"| {name} | {cb} | {ca} | {wb} | {wa} | {b.ceiling.height_m:.3f} | "
+            f"{a.ceiling.height_m:.3f} | {len(_faint(b))} | {len(_faint(a))} | "
+            f"{_wall_reach(b):.2f} | {_wall_reach(a):.2f} | {ped:.3f} |"
+        )
+    add("")
+    add(
+        "**Staircase against its development truth** (`truth/staircase.yaml`, read with "
+        "`erti.simulate.load_scene_file`; wedges whose nearest surface is a drawn foam "
+        "partition left out; the truth's ceiling is the drawing's 3.75 m, uncertain by "
+        "~0.1 m):"
+    )
+    add("")
+    add("| reconstruction | nearest surface within 10 cm | no facet | steps (cm; truth 30/60/90) |")
+    add("|---|---|---|---|")
+    rows = [("authors' 2020 code (staircase_30s)", ref)]
+    for name in ("staircase_10s", "staircase_20s", "staircase_30s", "staircase_60s"):
+        if name in runs:
+            rows.append((f"erti before, {name}", runs[name][0]))
+            rows.append((f"erti after, {name}", runs[name][1]))
+    for label, res in rows:
+        t = _truth_scores(res, truth)
+        frac = t["near_ok"] / max(t["near_total"], 1)
+        steps = ", ".join(_fmt(100 * h, ".0f") for h in t["steps_m"])
+        add(
+            f"| {label} | {t['near_ok']}/{t['near_total']} ({100 * frac:.0f} %) | "
+            f"{t['near_missing']} | {steps} |"
+        )
+    add("")
+    dwells = [n for n in ("staircase_10s", "staircase_20s", "staircase_30s") if n in runs]
+    if "staircase_60s" in runs and dwells:
+        add(
+            "**The same map from every dwell**: nearest facet range per wedge against the "
+            "60 s reconstruction (wedges with a facet in both; agreement within 3 cm):"
+        )
+        add("")
+        add("| dwell | before | after |")
+        add("|---|---|---|")
+        for name in dwells:
+            cells = []
+            for i in (0, 1):
+                ref60 = _nearest_m(runs["staircase_60s"][i])
+                got = _nearest_m(runs[name][i])
+                common = [k for k in ref60 if k in got]
+                agree = sum(abs(got[k] - ref60[k]) <= 0.03 for k in common)
+                cells.append(f"{agree}/{len(common)} ({100 * agree / max(len(common), 1):.0f} %)")
+            add(f"| {name} vs 60 s | {cells[0]} | {cells[1]} |")
+        add("")
+    return L
 
 
 # --- figures --------------------------------------------------------------------------
@@ -374,8 +548,12 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
         sims.append((name, truth, res, acc, steps, wall, png))
         print(f"sim {name:11s} {len(res.facets):3d} facets  {res.runtime_s:5.1f} s", flush=True)
 
+    truth, _ = load_scene_file(data_dir / "truth" / "staircase.yaml")
+    assert all(abs(truth.walls[j].height_m - FOAM_HEIGHT_M) < 1e-9 for j in FOAM_WALLS)
+    terms = _terms_section(_terms_runs(data_dir, work_dir, seed), ref, truth)
     total = time.perf_counter() - t_start
     text = _page(real, stair, ref, sims, (fit_png, detail_png, meas_png, overlay_png), total, seed)
+    text = text.rstrip("\n") + "\n\n" + "\n".join(terms) + "\n"
     with atomic_path(docs_dir / "results.md") as tmp:
         tmp.write_text(text, encoding="utf-8")
     summary = {

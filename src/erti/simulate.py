@@ -7,6 +7,7 @@ Model (docs/simulator.md): for spot ``k`` and time bin ``i``,
                              + background_counts_per_bin_per_s )            (S.1)
     counts[k, i] ~ Poisson(mean[k, i])                                       (S.2)
 
+plus the optional instrument effects of the 2020 data (eq. S.3, docs/simulator.md), and
 where ``h_k`` is the brute-force transient of the hidden azimuths ``[phi_k + pi, pi]``
 (:func:`erti.render.render_spot_histograms`, erti-model.md section 3) and ``irf`` a Gaussian
 instrument response. The hidden light is rendered by brute force, not by the closed-form
@@ -90,6 +91,24 @@ class Acquisition:
         Visible-scene light, the same in every bin of every spot (counts/bin/s), >= 0.
     background_counts_per_bin_per_s : float
         Ambient light and dark counts (counts/bin/s), >= 0.
+
+    Instrument effects (eq. S.3; all off by default; docs/simulator.md)
+    -----------------------------------------------------------------
+    pedestal_fraction : float
+        ``F``: each spot gets a flat level ``F`` times its mean hidden count per bin, >= 0
+        (its difference is then the fraction ``F / (1 + F)`` of the wedge's mean).
+    late_light_counts_per_s : float
+        Late light per second and radian of the spot's hidden azimuth range at the start
+        of its tail (counts/bin/s/rad), >= 0; needs a ceiling (its onset).
+    late_light_exponent : float
+        Radial fall-off ``p`` of the late light, in [2, 10].
+    visible_feature_counts_per_s : float
+        Counts per second of a visible-side return seen by every spot, >= 0.
+    visible_feature_range_m : float
+        Its one-way range (m), > 0.
+    visible_delay_s : float
+        Its delay at the last spot relative to the first (s), growing linearly over the
+        scan.
     """
 
     num_spots: int = 45
@@ -102,6 +121,12 @@ class Acquisition:
     gain: float = CALIBRATED_GAIN
     visible_counts_per_bin_per_s: float = CALIBRATED_VISIBLE_COUNTS_PER_BIN_PER_S
     background_counts_per_bin_per_s: float = CALIBRATED_BACKGROUND_COUNTS_PER_BIN_PER_S
+    pedestal_fraction: float = 0.0
+    late_light_counts_per_s: float = 0.0
+    late_light_exponent: float = 6.0
+    visible_feature_counts_per_s: float = 0.0
+    visible_feature_range_m: float = 3.04
+    visible_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -133,9 +158,21 @@ class Acquisition:
             number("first_bin_s")
         if self.irf_fwhm_s is not None and not number("irf_fwhm_s") > 0:
             raise bad("irf_fwhm_s", "> 0 (seconds) or null")
-        for key in ("gain", "visible_counts_per_bin_per_s", "background_counts_per_bin_per_s"):
+        for key in (
+            "gain",
+            "visible_counts_per_bin_per_s",
+            "background_counts_per_bin_per_s",
+            "pedestal_fraction",
+            "late_light_counts_per_s",
+            "visible_feature_counts_per_s",
+        ):
             if not number(key) >= 0:
                 raise bad(key, ">= 0")
+        if not 2.0 <= number("late_light_exponent") <= 10.0:
+            raise bad("late_light_exponent", "in [2, 10]")
+        if not number("visible_feature_range_m") > 0:
+            raise bad("visible_feature_range_m", "> 0 (m)")
+        number("visible_delay_s")
 
     def to_dict(self) -> dict:
         """Plain-data form (the ``acquisition`` mapping of a scene file)."""
@@ -353,7 +390,60 @@ def expected_counts(
     )
     flat = acq.visible_counts_per_bin_per_s + acq.background_counts_per_bin_per_s
     # eq. (S.1); the IRF tail may ring to -1e-20: clip to a valid Poisson mean
-    return np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+    mean = np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+    return mean + instrument_effects(scene, acq, angles, acq.dwell_s * acq.gain * hidden)
+
+
+#: Length (m) of the late light's linear rise after the ceiling onset (its plateau).
+LATE_LIGHT_RAMP_M = 0.6
+
+
+def instrument_effects(
+    scene: Scene, acq: Acquisition, angles_rad: np.ndarray, hidden_counts: np.ndarray
+) -> np.ndarray:
+    """Expected counts of the 2020 instrument's extra light, eq. (S.3).
+
+    For spot ``s`` (angle ``phi_s``, hidden azimuth range ``|phi_s|``) at bin range ``R``:
+
+    * pedestal ``F * mean_i hidden_s[i]`` (flat);
+    * late light ``dwell * A * |phi_s| * ramp(R) * (R_t / max(R, R_t))^p``, ``ramp``
+      rising linearly from 0 at the ceiling height ``z_c`` to 1 at
+      ``R_t = z_c + LATE_LIGHT_RAMP_M``, blurred by the IRF;
+    * a visible-side return of ``dwell * V`` counts at range ``r_v``, delayed by
+      ``visible_delay_s * s / (S - 1)``, shaped by the IRF (Gaussian integrated over bins).
+
+    Returns
+    -------
+    ndarray of shape (num_spots, num_bins)
+        Zeros when every effect is off.
+    """
+    S, T = hidden_counts.shape
+    out = np.zeros((S, T))
+    if acq.pedestal_fraction > 0:
+        out += acq.pedestal_fraction * hidden_counts.mean(axis=1, keepdims=True)
+    first = resolve_first_bin_s(scene, acq)
+    edges_m = 0.5 * SPEED_OF_LIGHT_M_PER_S * (first + acq.bin_width_s * np.arange(T + 1))
+    centres_m = 0.5 * (edges_m[:-1] + edges_m[1:])
+    irf = _irf(acq)
+    if acq.late_light_counts_per_s > 0 and scene.ceiling is not None:
+        z_c = scene.ceiling.height_m
+        r_t = z_c + LATE_LIGHT_RAMP_M
+        ramp = np.clip((centres_m - z_c) / LATE_LIGHT_RAMP_M, 0.0, 1.0)
+        shape = ramp * (r_t / np.maximum(centres_m, r_t)) ** acq.late_light_exponent
+        if irf is not None:
+            shape = np.convolve(shape, irf, mode="same")
+        out += acq.dwell_s * acq.late_light_counts_per_s * np.abs(angles_rad)[:, None] * shape
+    if acq.visible_feature_counts_per_s > 0:
+        from scipy.special import ndtr
+
+        sigma_m = 0.5 * SPEED_OF_LIGHT_M_PER_S * (acq.irf_fwhm_s or acq.bin_width_s) / 2.3548
+        frac = np.arange(S) / max(S - 1, 1)
+        centre = acq.visible_feature_range_m + 0.5 * SPEED_OF_LIGHT_M_PER_S * (
+            acq.visible_delay_s * frac
+        )
+        cdf = ndtr((edges_m[None, :] - centre[:, None]) / sigma_m)
+        out += acq.dwell_s * acq.visible_feature_counts_per_s * np.diff(cdf, axis=1)
+    return out
 
 
 def simulate(

@@ -133,7 +133,9 @@ def test_marginal_matches_quadrature_one_column():
         grid = np.linspace(-100, 100, 4001)
         vals = np.array([f(b) for b in grid])
         peak, top = grid[np.argmax(vals)], vals.max()
-        val, _ = integrate.quad(lambda b: math.exp(f(b) - top), peak - 20, peak + 20, limit=200)
+        val, _ = integrate.quad(
+            lambda b, top=top: math.exp(f(b) - top), peak - 20, peak + 20, limit=200
+        )
         assert got == pytest.approx(top + math.log(val), abs=1e-7)
 
 

@@ -144,7 +144,9 @@ def _summary(result, output: Path, args) -> None:
         f"{result.settings.get('iterations')} moves per wedge per level"
     )
     agree = "good" if worst < 1.1 else ("fair" if worst < 1.3 else "poor")
-    print(f"chains:   max split R-hat {worst:.2f} ({agree} agreement)")
+    fit = result.diagnostics.get("fit", {})
+    chi2 = f", fit chi2/dof {fit['chi2_per_dof']:.3f}" if "chi2_per_dof" in fit else ""
+    print(f"chains:   max split R-hat {worst:.2f} ({agree} agreement){chi2}")
     print(f"output:   {output}")
     if args.samples:
         print(f"samples:  {args.samples}")

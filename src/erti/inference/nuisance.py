@@ -51,6 +51,10 @@ ONSET_BOX_M = 0.25
 #: light spans ~0.4 m (3.84-4.2 m in every 2020 room); the tail is fitted beyond it.
 TAIL_START_M = 0.6
 
+#: The visible feature's slope must exceed this many robust standard deviations of the
+#: slope over the gate (the 2020 files: 30-200; flat simulated light: < 6).
+MIN_FEATURE_SNR = 10.0
+
 #: Bounds of the late-light radial exponent fitted at setup (Lambertian ceiling: 7).
 LATE_EXPONENT_BOUNDS = (2.0, 10.0)
 
@@ -183,10 +187,12 @@ def _late_light(y, inv_var, gate, centres_m, fixed, irf):
     num = (resid[:, fit] * inv_var[:, fit]) @ col[fit]
     den = (inv_var[:, fit] * col[fit] ** 2).sum(axis=1)
     amp = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
-    mean = float(np.median(amp))
-    std = max(_robust_std(amp), 0.5 * abs(mean), 1e-9)
-    est = {"onset_m": r_on, "exponent": p, "amplitude_median": mean}
-    return (col, np.full(L, mean), np.full(L, std), est), None
+    # prior: the light a wedge holds beyond the plateau, per wedge by least squares;
+    # mean = their median, std = their robust spread (at least half the median)
+    median = float(np.median(amp))
+    std = max(_robust_std(amp), 0.5 * abs(median), 1e-9)
+    est = {"onset_m": r_on, "exponent": p, "amplitude_median": median, "prior_std": std}
+    return (col, np.full(L, median), np.full(L, std), est), None
 
 
 def _visible_shift(counts, gate, bin_width_s, irf):
@@ -212,6 +218,11 @@ def _visible_shift(counts, gate, bin_width_s, irf):
     if not np.any(dv[inner] != 0):
         return None, "visible shift: the first spot holds no visible-side light"
     i0 = int(np.flatnonzero(inner)[np.argmax(np.abs(dv[inner]))])
+    # the feature must stand out of the noise of v': a synthetic file without visible-side
+    # structure (flat light only) has none, and its "delays" would be noise
+    noise = _robust_std(dv[inner])
+    if not abs(dv[i0]) > MIN_FEATURE_SNR * noise:
+        return None, "visible shift: no visible-side feature stands out of the noise"
     win = slice(i0 - 40, i0 + 41)
     X = np.stack([v[win], dv[win], np.ones(81)], axis=1)
     delays = np.zeros(S)

@@ -386,7 +386,14 @@ def _result(
             "range_step_m": float(d.range_step_m),
             "likelihood": s.likelihood,
             "spots_left_out": [0] if offset else [],
-            "nuisance": {"terms": list(nuisance.names), **nuisance.estimates},
+            "nuisance": {
+                "terms": list(nuisance.names),
+                **nuisance.estimates,
+                "posterior_mean": {
+                    name: [float(x) for x in fit.nuisance[:, j]]
+                    for j, name in enumerate(nuisance.names)
+                },
+            },
         },
         diagnostics={
             "rhat": rhat,

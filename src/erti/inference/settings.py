@@ -66,14 +66,18 @@ class ReconstructionSettings:
     Nuisance terms (docs/model.md, "Nuisance terms"; linear, marginalised analytically)
     ---------------------------------------------------------------------------------
     pedestal : bool
-        A flat level per wedge, prior tied to the wedge's mean difference by the
-        fraction measured in the pre-hidden window.
+        A flat level per wedge (times the gate efficiency), prior tied to the wedge's
+        mean difference by the fraction measured in the pre-hidden window. On by default:
+        chi^2/dof falls on all six 2020 30 s files (docs/model.md).
     late_light : bool
         A per-wedge amplitude of ceiling-like light not cut off behind walls, from the
-        data's ceiling onset with the radial fall-off measured on the data.
+        data's ceiling onset with the radial fall-off measured on the data. Off by
+        default: it helps four 30 s files by <= 0.015 in chi^2/dof but leads the sampler
+        to tall facets replacing low objects on two (board +0.14, mannequins +0.03).
     visible_shift : bool
         The derivative of the visible-side light per wedge (the visible scene's
-        per-spot delay), prior centred on the delays measured on the histograms.
+        per-spot delay), prior centred on the delays measured on the histograms. Off by
+        default: it changes chi^2/dof by < 0.001 where measured.
 
     Prior (marked point process, erti-model.md section 4)
     ------------------------------------------------------
@@ -159,8 +163,8 @@ class ReconstructionSettings:
     drop_corrupted_first_wedge: bool = True
 
     pedestal: bool = True
-    late_light: bool = True
-    visible_shift: bool = True
+    late_light: bool = False
+    visible_shift: bool = False
 
     facets_per_wedge: float = 1.0
     area_interaction: float = 2.0

@@ -12,7 +12,7 @@ from erti.errors import ErtiError
 from erti.measurement import Measurement
 from erti.reconstruction import Reconstruction
 
-__all__ = ["model_transients", "plot_fit", "wedge_signals_for"]
+__all__ = ["model_transients", "nuisance_part", "plot_fit", "wedge_signals_for"]
 
 
 def wedge_signals_for(result: Reconstruction, measurement: Measurement):
@@ -93,6 +93,45 @@ def model_transients(
     return out
 
 
+def nuisance_part(result: Reconstruction, measurement: Measurement) -> np.ndarray | None:
+    """The nuisance terms at their posterior means (counts), shape (num_wedges, num_bins).
+
+    Rebuilds the fine level's nuisance columns (:mod:`erti.inference.nuisance`) from the
+    measurement with the result's settings, gain and ceiling, and weights them with
+    ``result.model["nuisance"]["posterior_mean"]``. ``None`` if the result has no
+    nuisance terms (or was made by a version without them).
+    """
+    from erti.inference.init import prepare_level
+    from erti.inference.settings import ReconstructionSettings
+
+    nuis = result.model.get("nuisance") or {}
+    means = nuis.get("posterior_mean") or {}
+    names = list(nuis.get("terms") or [])
+    if not names or any(n not in means for n in names) or result.ceiling is None:
+        return None
+    try:
+        settings = ReconstructionSettings.from_mapping(
+            {k: v for k, v in result.settings.items() if k != "seed"}
+        )
+    except ErtiError:
+        return None
+    meas = measurement
+    if result.model.get("spots_left_out"):
+        meas = meas.replace(counts=meas.counts[1:], spot_angles_rad=meas.spot_angles_rad[1:])
+    data, guess = prepare_level(
+        meas,
+        settings,
+        gain=float(result.model["gain"]),
+        ceiling=(result.ceiling.height_m, result.ceiling.albedo),
+    )
+    if guess.nuisance is None or list(guess.nuisance.names) != names:
+        return None
+    beta = np.array([means[n] for n in names], dtype=float).T  # (L, J)
+    if beta.shape[0] != data.num_wedges:
+        return None
+    return np.einsum("lj,ljt->lt", beta, data.nuis_basis)
+
+
 def _weighted_gain(y: np.ndarray, variance: np.ndarray, transient: np.ndarray) -> float:
     """Global gain minimising sum (y - g m)^2 / var:  g = sum(y m / var) / sum(m^2 / var)."""
     ok = variance > 0
@@ -104,13 +143,17 @@ def _weighted_gain(y: np.ndarray, variance: np.ndarray, transient: np.ndarray) -
 def plot_fit(
     result: Reconstruction, measurement: Measurement, *, max_range_m: float | None = None
 ) -> Figure:
-    """Per-wedge panels: the differenced data, its +-1 sigma band, and the model.
+    """Per-wedge panels: the differenced data, its +-1 sigma band, the model, residuals.
 
     The data are ``y_k = m_{k+1} - m_k`` (rebinned as ``result.model["time_rebin"]``)
     with the band ``+- sqrt(variance)``; the model is ``gain * wedge_transient(...)``
     with the result's ceiling, facets, ``width_factor`` and IRF. If
     ``result.model["gain"]`` is missing or None, one global gain is fitted to all wedges
-    by weighted least squares (weights 1/variance) and the figure says so.
+    by weighted least squares (weights 1/variance) and the figure says so. The model
+    includes the nuisance terms at their posterior means (:func:`nuisance_part`) when
+    the result has them. A strip at the foot of each panel (an inset axes) shows the
+    normalised residuals ``(y - model) / sigma`` on a fixed +-5 scale, with the wedge's
+    chi^2/dof from ``result.diagnostics["fit"]`` when present.
 
     Parameters
     ----------
@@ -142,6 +185,13 @@ def plot_fit(
         gain = float(gain_value)
         gain_note = f"gain {gain:.4g} counts m^2 (from the result)"
     expected = gain * transients
+    nuisance = nuisance_part(result, measurement) if gain_value is not None else None
+    if nuisance is not None and nuisance.shape == expected.shape:
+        expected = expected + nuisance
+    sigma_all = np.sqrt(np.clip(var, 1.0, None))
+    resid = np.where(var > 0, (y - expected) / sigma_all, 0.0)
+    fit = result.diagnostics.get("fit") or {}
+    wedge_chi2 = fit.get("wedge_chi2_per_dof")
 
     far = max([f.distance_m for f in result.facets] + [0.0])
     ceil_h = result.ceiling.height_m if result.ceiling is not None else 0.0
@@ -179,14 +229,41 @@ def plot_fit(
         )
         ax.tick_params(labelsize=6)
         ax.set_xlim(float(r[0]), max_range_m)
+        # residual strip: the lower 30 % of the panel, data pushed above it
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(lo - 0.45 * (hi - lo), hi)
+        inset = ax.inset_axes([0.0, 0.0, 1.0, 0.3], sharex=ax)
+        inset.plot(r[shown], resid[k][shown], color="tab:purple", lw=0.4)
+        inset.axhline(0.0, color="0.4", lw=0.4)
+        inset.set_ylim(-5.0, 5.0)
+        inset.set_yticks([])
+        inset.patch.set_alpha(0.0)
+        inset.tick_params(labelbottom=False, bottom=False)
+        for side in ("top", "right", "left"):
+            inset.spines[side].set_visible(False)
+        if wedge_chi2 is not None and k < len(wedge_chi2):
+            inset.text(
+                0.97,
+                0.95,
+                f"chi2/dof {wedge_chi2[k]:.2f}",
+                transform=inset.transAxes,
+                ha="right",
+                va="top",
+                fontsize=5,
+                color="tab:purple",
+            )
     # Panels above an empty grid slot are the lowest of their column: label their x axis.
     for k in range(max(0, num_wedges - ncols), num_wedges):
         if k + ncols >= num_wedges:
             axes.flat[k].xaxis.set_tick_params(labelbottom=True)
     fig.supxlabel("range c t / 2 (m)", fontsize=9)
     fig.supylabel("counts per bin (difference)", fontsize=9)
+    overall = fit.get("chi2_per_dof")
+    chi2_note = f"; chi2/dof {overall:.3f}" if overall is not None else ""
+    nuis_note = " incl. nuisance terms" if nuisance is not None else ""
     fig.suptitle(
-        f"fit: data (grey, +-1 sigma band) and model (red), {num_wedges} wedges; {gain_note}",
+        f"fit: data (grey, +-1 sigma band), model{nuis_note} (red), normalised residuals "
+        f"(purple, +-5), {num_wedges} wedges; {gain_note}{chi2_note}",
         fontsize=9,
     )
     return fig

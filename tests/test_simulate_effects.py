@@ -1,0 +1,115 @@
+"""The simulator's instrument effects (eq. S.3) and their recovery by the nuisance terms.
+
+Each effect is simulated with a known size and must be recovered at that size by the
+estimate of :mod:`erti.inference.nuisance` (setup) or the marginalised likelihood
+(reconstruction); simulated without it, it must not be invented (negative control).
+Truths are computed here from the simulator's documented parameters:
+
+* pedestal ``F`` per spot -> fraction ``F / (1 + F)`` of each wedge's mean difference;
+* visible-side delay growing linearly to ``visible_delay_s`` at the last spot;
+* late light ``A`` per second and radian -> per-wedge amplitude
+  ``time_rebin * dwell * A * (wedge width)`` in the analysis bins.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from erti.errors import ErtiError
+from erti.inference.init import prepare_level
+from erti.inference.run import reconstruct
+from erti.inference.settings import ReconstructionSettings
+from erti.simulate import Acquisition, load_scene, simulate
+
+PEDESTAL_F = 0.33
+DELAY_S = 8.0e-11
+LATE_A = 3.0
+EFFECTS = dict(
+    pedestal_fraction=PEDESTAL_F,
+    late_light_counts_per_s=LATE_A,
+    visible_feature_counts_per_s=2000.0,
+    visible_delay_s=DELAY_S,
+)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load_scene("empty_room")
+
+
+@pytest.fixture(scope="module")
+def with_effects(scene):
+    s, a = scene
+    return simulate(s, dataclasses.replace(a, **EFFECTS), rng=1)
+
+
+@pytest.fixture(scope="module")
+def without_effects(scene):
+    s, a = scene
+    return simulate(s, a, rng=1)
+
+
+def test_effects_are_validated():
+    with pytest.raises(ErtiError, match="acquisition.pedestal_fraction"):
+        Acquisition(pedestal_fraction=-0.1)
+    with pytest.raises(ErtiError, match="acquisition.late_light_exponent"):
+        Acquisition.from_dict({"late_light_exponent": 1.0}, "scene.yaml")
+    with pytest.raises(ErtiError, match="acquisition.visible_feature_range_m"):
+        Acquisition(visible_feature_range_m=0.0)
+
+
+def test_pedestal_fraction_recovered_and_not_invented(with_effects, without_effects):
+    s = ReconstructionSettings()
+    _, g = prepare_level(with_effects, s)
+    truth = PEDESTAL_F / (1 + PEDESTAL_F)
+    assert g.nuisance.estimates["pedestal"]["fraction"] == pytest.approx(truth, abs=0.03)
+    _, g0 = prepare_level(without_effects, s)
+    assert abs(g0.nuisance.estimates["pedestal"]["fraction"]) < 0.02
+
+
+def test_visible_delay_recovered_and_absent_feature_left_out(with_effects, without_effects):
+    s = ReconstructionSettings()
+    _, g = prepare_level(with_effects, s)
+    delays = np.array(g.nuisance.estimates["visible_shift"]["delay_s"])
+    truth = DELAY_S * np.arange(delays.size) / (delays.size - 1)
+    assert np.median(np.abs(delays - truth)) < 1.5e-11
+    assert delays[-1] == pytest.approx(DELAY_S, abs=1.5e-11)
+    _, g0 = prepare_level(without_effects, s)
+    assert "visible_shift" not in g0.nuisance.names
+    assert any("visible shift" in n for n in g0.nuisance.notes)
+
+
+def test_late_light_onset_at_the_ceiling(with_effects, scene):
+    _, g = prepare_level(with_effects, ReconstructionSettings())
+    onset = g.nuisance.estimates["late_light"]["onset_m"]
+    assert onset == pytest.approx(scene[0].ceiling.height_m, abs=0.05)
+
+
+@pytest.mark.slow
+def test_reconstruction_recovers_late_light_and_fits_like_the_simulation(
+    with_effects, without_effects
+):
+    """The full likelihood: late-light amplitudes at their true size with the effects,
+    near zero without; chi^2/dof near 1 with the terms on, worse with them off."""
+    s = ReconstructionSettings(
+        iterations=400, chains=1, pedestal=True, late_light=True, visible_shift=True
+    )
+    rec = reconstruct(with_effects, s, seed=0)
+    late = np.array(rec.model["nuisance"]["posterior_mean"]["late_light"])
+    width = np.array([w.theta_max_rad - w.theta_min_rad for w in rec.wedges])
+    truth = s.time_rebin * with_effects.dwell_s * LATE_A * width
+    assert np.median(late / truth) == pytest.approx(1.0, abs=0.3)
+    assert rec.diagnostics["fit"]["chi2_per_dof"] < 1.03
+
+    rec0 = reconstruct(without_effects, s, seed=0)
+    late0 = np.array(rec0.model["nuisance"]["posterior_mean"]["late_light"])
+    assert abs(np.median(late0)) < 0.3 * np.median(truth)
+
+    off = s.replace(pedestal=False, late_light=False, visible_shift=False)
+    rec_off = reconstruct(with_effects, off, seed=0)
+    assert (
+        rec_off.diagnostics["fit"]["chi2_per_dof"] > rec.diagnostics["fit"]["chi2_per_dof"] + 0.02
+    )
