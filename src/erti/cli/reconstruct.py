@@ -166,9 +166,11 @@ def _summary(result, output: Path, args) -> None:
         f"{result.settings.get('iterations')} moves per wedge per level"
     )
     agree = "good" if worst <= 1.05 else ("fair" if worst < 1.3 else "poor")
+    fit = result.diagnostics.get("fit", {})
+    chi2 = f"; fit chi2/dof {fit['chi2_per_dof']:.3f}" if "chi2_per_dof" in fit else ""
     print(
         f"chains:   max R-hat {worst:.2f} ({agree} agreement), min bulk ESS {least:.0f} "
-        "(facet count, ceiling, log posterior; rank-normalised, Vehtari et al. 2021)"
+        f"(facet count, ceiling, log posterior; rank-normalised, Vehtari et al. 2021){chi2}"
     )
     print(f"output:   {output}")
     if args.samples:

@@ -193,7 +193,16 @@ def assemble(
         range_step_m=float(d.range_step_m),
         likelihood=s.likelihood,
         spots_left_out=(0,) if offset else (),
-        extra={"nuisance": {"terms": list(nuisance.names), **nuisance.estimates}}
+        extra={
+            "nuisance": {
+                "terms": list(nuisance.names),
+                **nuisance.estimates,
+                "posterior_mean": {
+                    name: [float(x) for x in fit.nuisance[:, j]]
+                    for j, name in enumerate(nuisance.names)
+                },
+            }
+        }
         if nuisance is not None
         else {},
     )
