@@ -14,9 +14,9 @@ import sys
 from erti import __version__
 from erti.errors import ErtiError
 
-from . import demo, export, info, plot, reconstruct, report, simulate
+from . import demo, export, info, live, plot, reconstruct, report, simulate
 
-_COMMANDS = (info, simulate, reconstruct, plot, report, export, demo)
+_COMMANDS = (info, simulate, reconstruct, plot, report, export, demo, live)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,173 @@
+"""``erti live``: the map grows as the spots arrive (replay a file or watch a folder)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from erti.errors import ErtiError
+
+
+def register(subparsers) -> None:
+    """Add the ``live`` subcommand."""
+    p = subparsers.add_parser(
+        "live",
+        help="reconstruct spot by spot as the spots arrive (replay a file or watch a folder)",
+        description=(
+            "Live reconstruction (docs/live.md): after each spot the current map is written "
+            "to OUT.json (replaced atomically) and one progress line is printed. Ends after "
+            "the last spot or on Ctrl-C, leaving the last complete map."
+        ),
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--replay", metavar="FILE", help="replay a measurement (.mat or .h5)")
+    src.add_argument(
+        "--watch", metavar="DIR", help="take spot files (.npz, see docs/live.md) from DIR"
+    )
+    p.add_argument("-o", "--output", metavar="OUT.json", required=True, help="the current map")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=0.0,
+        help="replay speed: 1 = one spot per dwell, 0 = as fast as possible (default)",
+    )
+    p.add_argument("--spots", type=int, default=None, help="end after this many spots")
+    p.add_argument("--serve", type=int, metavar="PORT", help="live view on 127.0.0.1:PORT")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--config", metavar="FILE", help="YAML/TOML reconstruction settings")
+    p.add_argument(
+        "--spot-span-rad",
+        type=float,
+        default=None,
+        help="angular span of the spots when the files do not store angles",
+    )
+    p.add_argument(
+        "--on-bad-spot",
+        choices=("skip", "stop"),
+        default="skip",
+        help="--watch: skip a bad spot file (default) or stop",
+    )
+    p.add_argument(
+        "--adaptive",
+        action="store_true",
+        help="--replay: choose each spot's dwell by the stopping rule (thinned counts)",
+    )
+    p.add_argument(
+        "--max-dwell-s", type=float, default=None, help="--adaptive: longest dwell per spot"
+    )
+    p.add_argument(
+        "--dwell-step-s", type=float, default=5.0, help="--adaptive: dwell between checks"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(handler=run)
+
+
+def _printer(quiet: bool, server):
+    tty = sys.stderr.isatty()
+
+    def on_update(u) -> None:
+        if server is not None:
+            server.publish(u.result)
+        if quiet:
+            return
+        if tty and not u.final:
+            print("\r" + u.line().ljust(100), end="", file=sys.stderr, flush=True)
+        else:
+            print(("\r" if tty else "") + u.line(), file=sys.stderr, flush=True)
+
+    return on_update
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handle ``erti live``; returns the exit status."""
+    from erti.constants import DEFAULT_SPOT_SPAN_RAD
+    from erti.live._engine import ReconstructionSettings, load_settings
+    from erti.live.settings import LiveSettings
+
+    output = Path(args.output)
+    if not output.parent.resolve().is_dir():
+        raise ErtiError(f"{output}: output folder {output.parent} does not exist")
+    if args.spots is not None and args.spots < 2:
+        raise ErtiError(f"--spots must be at least 2, got {args.spots}")
+    if args.adaptive and args.replay is None:
+        raise ErtiError("--adaptive needs --replay (the counts are thinned from a file)")
+    recon = load_settings(args.config) if args.config else ReconstructionSettings()
+    server = None
+    if args.serve is not None:
+        from erti.live.serve import LiveServer
+
+        server = LiveServer(args.serve, title=Path(args.replay or args.watch).name)
+        print(f"live view: {server.url}", file=sys.stderr)
+    on_update = _printer(args.quiet, server)
+    try:
+        if args.replay is not None:
+            from erti.io.read import read_measurement
+            from erti.live.adaptive import AdaptivePolicy
+            from erti.live.session import replay
+
+            meas = read_measurement(args.replay, spot_span_rad=args.spot_span_rad)
+            num = meas.num_spots if args.spots is None else min(args.spots, meas.num_spots)
+            settings = LiveSettings.from_measurement(
+                meas, reconstruction=recon, num_spots=num, source=Path(args.replay).name
+            )
+            policy = None
+            if args.adaptive:
+                policy = AdaptivePolicy(
+                    max_dwell_s=args.max_dwell_s or meas.dwell_s, step_s=args.dwell_step_s
+                )
+            result = replay(
+                meas,
+                output,
+                settings=settings,
+                seed=args.seed,
+                speed=args.speed,
+                num_spots=num,
+                adaptive=policy,
+                on_update=on_update,
+            )
+        else:
+            from erti.live.session import watch
+
+            span = args.spot_span_rad or DEFAULT_SPOT_SPAN_RAD
+
+            def settings_for(spot) -> LiveSettings:
+                return LiveSettings(
+                    num_bins=int(spot.counts.shape[-1]),
+                    bin_width_s=spot.bin_width_s,
+                    first_bin_s=spot.first_bin_s,
+                    irf=spot.irf,
+                    num_spots=args.spots,
+                    spot_step_rad=span / (args.spots - 1) if args.spots else None,
+                    source=Path(args.watch).name,
+                    reconstruction=recon,
+                )
+
+            result = watch(
+                args.watch,
+                output,
+                settings_for=settings_for,
+                seed=args.seed,
+                num_spots=args.spots,
+                on_bad_spot=args.on_bad_spot,
+                on_update=on_update,
+                on_bad=lambda m: print(f"erti: warning: {m}", file=sys.stderr),
+            )
+        if result is None:
+            print("erti: no spot was taken; no map written", file=sys.stderr)
+            return 1
+        print(f"output:   {output}", file=sys.stderr)
+        if server is not None:
+            import time
+
+            print(f"serving the final map at {server.url} until Ctrl-C", file=sys.stderr)
+            while True:
+                time.sleep(3600)
+    except KeyboardInterrupt:
+        note = f"{output} holds the last complete map" if output.is_file() else "no map yet"
+        print(f"\nerti: stopped ({note})", file=sys.stderr)
+        return 0
+    finally:
+        if server is not None:
+            server.close()
+    return 0
