@@ -166,8 +166,9 @@ class LiveData:
         ref = self.reference_dwell_s
         lo, hi = self.counts[k], self.counts[k + 1]
         t_lo, t_hi = self.dwell_s[k], self.dwell_s[k + 1]
-        y = ref * (hi / t_hi - lo / t_lo)
-        var = ref * ref * (hi / t_hi**2 + lo / t_lo**2)
+        a_lo, a_hi = ref / t_lo, ref / t_hi  # both exactly 1 with equal dwells
+        y = a_hi * hi - a_lo * lo
+        var = a_hi * a_hi * hi + a_lo * a_lo * lo
         floor = (ref / max(t_lo, t_hi)) ** 2
         return y, np.maximum(var, floor)
 
