@@ -1,0 +1,155 @@
+"""Adaptive dwell against uniform dwell on the six 60 s scenes of the 2020 data.
+
+For each 60 s file (empty_room, big_empty_room, board, mannequin, mannequins, staircase):
+
+* **reference**: the live reconstruction (``erti live --replay FILE_60s.mat``, seed 0)
+  of the full 60 s data;
+* **uniform** dwell ``tau`` in {10, 30, 60} s per spot: every spot's counts thinned
+  binomially with ``p = tau / 60`` (an exact Poisson sample of a ``tau`` dwell,
+  :mod:`erti.live.thinning`), replayed live with sampler seed 1;
+* **adaptive** dwell (:mod:`erti.live.adaptive`, ``erti live --replay FILE --adaptive
+  --max-dwell-s 60``): 5 s steps up to 60 s, the first spot 30 s, for two range-std
+  thresholds; then **uniform at the same total time** (each spot the adaptive run's mean
+  dwell).
+
+Accuracy of each map: the share of wedges whose nearest-surface range agrees with the
+reference within 3 cm (both empty counts as agreeing; :func:`erti.live.compare.
+range_agreement`); on the staircase also the recovered fraction against the development
+truth (``truth/staircase.yaml``, :func:`erti.evaluate.evaluate`, 10 cm tolerance).
+Thinning draws from seed 2, the same for every policy.
+
+Run from the repo root: ``.venv/bin/python studies/adaptive_dwell.py [--scenes a,b]``.
+Prints a Markdown table (and writes ``build/adaptive_dwell.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from erti.evaluate import evaluate
+from erti.io.read import read_measurement
+from erti.live import LiveReconstruction, LiveSettings
+from erti.live.adaptive import AdaptivePolicy, replay_adaptive
+from erti.live.compare import range_agreement
+from erti.live.session import replay
+from erti.live.thinning import thin_measurement
+from erti.simulate import load_scene_file
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = REPO_ROOT.parent / "shared" / "data" / "erti2020"
+SCENES = ("empty_room", "big_empty_room", "board", "mannequin", "mannequins", "staircase")
+UNIFORM_S = (10.0, 30.0, 60.0)
+THRESHOLDS_M = (0.01, 0.02)
+THIN_SEED = 2
+
+
+def _live(meas, seed):
+    with tempfile.TemporaryDirectory() as tmp:
+        return replay(
+            meas, Path(tmp) / "m.json", settings=LiveSettings.from_measurement(meas), seed=seed
+        )
+
+
+def _adaptive(meas, policy, seed):
+    live = LiveReconstruction(LiveSettings.from_measurement(meas), seed=seed)
+    dwells = replay_adaptive(meas, live, policy, rng=THIN_SEED)
+    live.finish()
+    return live.snapshot(), dwells
+
+
+def _record(rows, name, ref, truth, policy, result, dwells) -> None:
+    agree = range_agreement(result, ref).fraction
+    rec = evaluate(result, truth).recovered_fraction if name == "staircase" else None
+    row = {
+        "scene": name,
+        "policy": policy,
+        "total_dwell_s": float(np.sum(dwells)),
+        "mean_dwell_s": float(np.mean(dwells)),
+        "agreement": agree,
+        "truth_recovered": rec,
+    }
+    rows.append(row)
+    truth_text = "" if rec is None else f"{100 * rec:.1f} %"
+    print(
+        f"| {name} | {policy} | {row['total_dwell_s']:.0f} | {row['mean_dwell_s']:.1f} "
+        f"| {100 * agree:.1f} % | {truth_text} |",
+        flush=True,
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(DEFAULT_DATA))
+    ap.add_argument("--scenes", default=",".join(SCENES))
+    ap.add_argument("--out", default=str(REPO_ROOT / "build" / "adaptive_dwell.json"))
+    args = ap.parse_args()
+    truth, _ = load_scene_file(Path(args.data) / "truth" / "staircase.yaml")
+    rows = []
+    print(f"load average at start: {os.getloadavg()}", flush=True)
+    print(
+        "| scene | policy | total dwell (s) | mean dwell per spot (s) | agreement with "
+        "60 s map | truth recovered |"
+    )
+    print("|---|---|---|---|---|---|", flush=True)
+    for name in args.scenes.split(","):
+        t0 = time.perf_counter()
+        meas = read_measurement(Path(args.data) / f"{name}_60s.mat")
+        ref = _live(meas, seed=0)
+
+        if name == "staircase":
+            rows.append(
+                {
+                    "scene": name,
+                    "policy": "reference (live 60 s, seed 0)",
+                    "truth_recovered": evaluate(ref, truth).recovered_fraction,
+                }
+            )
+            print(
+                f"| {name} | reference (live 60 s, seed 0) | {60 * meas.num_spots} | 60.0 "
+                f"| 100 % | {100 * rows[-1]['truth_recovered']:.1f} % |",
+                flush=True,
+            )
+        for tau in UNIFORM_S:
+            m = meas if tau == meas.dwell_s else thin_measurement(meas, tau, rng=THIN_SEED)
+            _record(
+                rows,
+                name,
+                ref,
+                truth,
+                f"uniform {tau:g} s",
+                _live(m, seed=1),
+                [tau] * meas.num_spots,
+            )
+        for std in THRESHOLDS_M:
+            policy = AdaptivePolicy(max_dwell_s=60.0, step_s=5.0, max_range_std_m=std)
+            result, dwells = _adaptive(meas, policy, seed=1)
+            _record(
+                rows, name, ref, truth, f"adaptive (range std <= {100 * std:g} cm)", result, dwells
+            )
+            tau = round(float(np.mean(dwells)), 1)
+            m = thin_measurement(meas, tau, rng=THIN_SEED)
+            _record(
+                rows,
+                name,
+                ref,
+                truth,
+                f"uniform {tau:g} s (same total)",
+                _live(m, seed=1),
+                [tau] * meas.num_spots,
+            )
+        print(f"<!-- {name}: {time.perf_counter() - t0:.0f} s -->", flush=True)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(rows, indent=1) + "\n")
+    print(f"load average at the end: {os.getloadavg()}")
+
+
+if __name__ == "__main__":
+    main()
