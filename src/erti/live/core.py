@@ -137,6 +137,7 @@ class LiveReconstruction:
         self._last_update_s = math.nan
         self._refreshes = 0
         self._finished = False
+        self._final_from: str | None = None
         self._dirty: set[int] = set()
         self._summary: dict[int, tuple[list[dict], bool]] = {}
 
@@ -217,18 +218,50 @@ class LiveReconstruction:
             self._window_run(self.num_wedges - 1)
         self._done(t0)
 
-    def finish(self, moves_per_wedge: int | None = None) -> None:
+    def finish(self, moves_per_wedge: int | None = None, *, restart: bool = True) -> None:
         """After the last spot: refit the ceiling locally and sample every wedge longer.
 
-        ``moves_per_wedge`` defaults to ``settings.final_moves_per_wedge``.
+        ``moves_per_wedge`` defaults to ``settings.final_moves_per_wedge``. With
+        ``restart`` (default), a second run starts afresh from every wedge's
+        matched-filter facet (as the batch's initial state) and the map with the higher
+        posterior is kept: the warm-started path can keep facets from early, poorly
+        informed updates that a fresh chain does not.
         """
         if self.num_wedges == 0:
             return
         t0 = time.perf_counter()
         self._refit(local=True)
-        self._refresh(moves_per_wedge or self.settings.final_moves_per_wedge)
+        moves = moves_per_wedge or self.settings.final_moves_per_wedge
+        warm_lp = self._refresh(moves)
+        if restart:
+            kept = self._keep()
+            for k in range(self._first, self.num_wedges):
+                self._seed_wedge(k)
+            if self._refresh(moves) < warm_lp:
+                self._restore(kept)
+                self._final_from = "warm chain"
+            else:
+                self._final_from = "fresh chain"
+        else:
+            self._final_from = "warm chain"
         self._finished = True
         self._done(t0)
+
+    def _keep(self) -> tuple:
+        return (
+            self._F.copy(),
+            self._n.copy(),
+            self._ceiling,
+            [list(b) for b in self._banks],
+            self._trace_ceiling,
+            self._trace_lp,
+            self._trace_n,
+        )
+
+    def _restore(self, kept: tuple) -> None:
+        F, n, self._ceiling, banks, self._trace_ceiling, self._trace_lp, self._trace_n = kept
+        self._F, self._n, self._banks = F, n, banks
+        self._dirty.update(range(self.num_wedges))
 
     def _done(self, t0: float) -> None:
         self._last_update_s = time.perf_counter() - t0
@@ -312,12 +345,13 @@ class LiveReconstruction:
         lo = max(self._first, k - self.settings.window_wedges + 1)
         self._run(lo, k + 1, self.settings.moves_per_spot, with_ceiling=False)
 
-    def _refresh(self, moves_per_wedge: int) -> None:
+    def _refresh(self, moves_per_wedge: int) -> float:
         lo, hi = self._first, self._data.num_wedges
-        self._run(lo, hi, moves_per_wedge * (hi - lo), with_ceiling=True)
         self._refreshes += 1
+        return self._run(lo, hi, moves_per_wedge * (hi - lo), with_ceiling=True)
 
-    def _run(self, lo: int, hi: int, num_moves: int, *, with_ceiling: bool) -> None:
+    def _run(self, lo: int, hi: int, num_moves: int, *, with_ceiling: bool) -> float:
+        """Sample wedges ``lo .. hi - 1`` warm; returns the MAP's log posterior."""
         s = self.settings
         post = _engine.make_posterior(self._data.level(lo, hi), s.reconstruction)
         state = _engine.make_state(post, self._F[lo:hi], self._n[lo:hi], *self._ceiling)
@@ -348,6 +382,7 @@ class LiveReconstruction:
             a = self._acceptance.setdefault(kind, [0, 0])
             a[0] += acc
             a[1] += tot
+        return float(post.log_posterior(best))
 
     # --- output -------------------------------------------------------------------------
     def _ceiling_trace(self, num: int) -> np.ndarray:
@@ -436,6 +471,7 @@ class LiveReconstruction:
             "last_update_s": None if math.isnan(self._last_update_s) else self._last_update_s,
             "refreshes": self._refreshes,
             "finished": self._finished,
+            "final_map_from": self._final_from,
         }
         settings = s.reconstruction.to_dict()
         settings["seed"] = self._seed
