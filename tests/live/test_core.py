@@ -58,6 +58,8 @@ def test_snapshot_is_a_full_reconstruction_and_finds_the_box(box_measurement):
     again = Reconstruction.from_dict(json.loads(json.dumps(snap.to_dict())))
     assert again.facets == snap.facets
     assert snap.ceiling is not None and snap.facets
+    assert snap.diagnostics["live"]["finished"] is True
+    assert snap.diagnostics["live"]["final_map_from"] in ("warm chain", "fresh chain")
     for f in snap.facets:
         assert 0.0 <= f.existence_probability <= 1.0
         assert set(f.std) == {"distance_m", "height_m", "albedo", "orientation_rad"}
