@@ -282,7 +282,6 @@ class LiveReconstruction:
             cap = _engine.make_posterior(d.level(0, 1), s.reconstruction).capacity
             self._F = np.zeros((0, cap, 4))
             self._ceiling = (d.ceiling_height_m, max(d.ceiling_amp / d.gain, 1e-3))
-        self._dirty.update(range(d.num_wedges))
         self._F = np.concatenate([self._F, np.zeros((1,) + self._F.shape[1:])])
         self._n = np.append(self._n, 0)
         self._banks.append([])
@@ -296,6 +295,7 @@ class LiveReconstruction:
             self._first = 1
             self._n[0] = 0
             self._banks[0] = []
+            self._dirty.add(1)  # its neighbour left the map
             self._notes.append("first wedge corrupted by the wall edge: spot 0 left out")
         if L > 1 and L & (L - 1) == 0:  # the wedge count doubled
             self._refit(local=L != 8)
