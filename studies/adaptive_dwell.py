@@ -8,13 +8,15 @@ For each 60 s file (empty_room, big_empty_room, board, mannequin, mannequins, st
   binomially with ``p = tau / 60`` (an exact Poisson sample of a ``tau`` dwell,
   :mod:`erti.live.thinning`), replayed live with sampler seed 1;
 * **adaptive** dwell (:mod:`erti.live.adaptive`, ``erti live --replay FILE --adaptive
-  --max-dwell-s 60``): 5 s steps up to 60 s, the first spot 30 s, for two range-std
-  thresholds; then **uniform at the same total time** (each spot the adaptive run's mean
+  --max-dwell-s 60``): 5 s steps up to 60 s, the first spot 30 s, for two settings of
+  the stopping rule; then **uniform at the same total time** (each spot the adaptive run's mean
   dwell).
 
 Accuracy of each map: the share of wedges whose nearest-surface range agrees with the
-reference within 3 cm (both empty counts as agreeing; :func:`erti.live.compare.
-range_agreement`); on the staircase also the recovered fraction against the development
+reference within 10 cm, and within 3 cm (both empty counts as agreeing;
+:func:`erti.live.compare.range_agreement`); the "uniform 60 s" row (the reference's data,
+another sampler seed) is the floor set by the sampler's own variability. On the
+staircase also the recovered fraction against the development
 truth (``truth/staircase.yaml``, :func:`erti.evaluate.evaluate`, 10 cm tolerance).
 Thinning draws from seed 2, the same for every policy.
 
@@ -46,7 +48,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = REPO_ROOT.parent / "shared" / "data" / "erti2020"
 SCENES = ("empty_room", "big_empty_room", "board", "mannequin", "mannequins", "staircase")
 UNIFORM_S = (10.0, 30.0, 60.0)
-THRESHOLDS_M = (0.01, 0.02)
+#: (min_probability, max_range_std_m) of the adaptive policies compared
+POLICIES = ((0.9, 0.02), (0.8, 0.03))
 THIN_SEED = 2
 
 
@@ -65,21 +68,24 @@ def _adaptive(meas, policy, seed):
 
 
 def _record(rows, name, ref, truth, policy, result, dwells) -> None:
-    agree = range_agreement(result, ref).fraction
+    agree = range_agreement(result, ref, tolerance_m=0.10).fraction
+    agree3 = range_agreement(result, ref, tolerance_m=0.03).fraction
     rec = evaluate(result, truth).recovered_fraction if name == "staircase" else None
     row = {
         "scene": name,
         "policy": policy,
         "total_dwell_s": float(np.sum(dwells)),
         "mean_dwell_s": float(np.mean(dwells)),
-        "agreement": agree,
+        "agreement_10cm": agree,
+        "agreement_3cm": agree3,
+        "dwells_s": [float(x) for x in dwells],
         "truth_recovered": rec,
     }
     rows.append(row)
     truth_text = "" if rec is None else f"{100 * rec:.1f} %"
     print(
         f"| {name} | {policy} | {row['total_dwell_s']:.0f} | {row['mean_dwell_s']:.1f} "
-        f"| {100 * agree:.1f} % | {truth_text} |",
+        f"| {100 * agree:.1f} % | {100 * agree3:.1f} % | {truth_text} |",
         flush=True,
     )
 
@@ -95,9 +101,9 @@ def main() -> None:
     print(f"load average at start: {os.getloadavg()}", flush=True)
     print(
         "| scene | policy | total dwell (s) | mean dwell per spot (s) | agreement with "
-        "60 s map | truth recovered |"
+        "60 s map (10 cm) | (3 cm) | truth recovered |"
     )
-    print("|---|---|---|---|---|---|", flush=True)
+    print("|---|---|---|---|---|---|---|", flush=True)
     for name in args.scenes.split(","):
         t0 = time.perf_counter()
         meas = read_measurement(Path(args.data) / f"{name}_60s.mat")
@@ -113,7 +119,7 @@ def main() -> None:
             )
             print(
                 f"| {name} | reference (live 60 s, seed 0) | {60 * meas.num_spots} | 60.0 "
-                f"| 100 % | {100 * rows[-1]['truth_recovered']:.1f} % |",
+                f"| 100 % | 100 % | {100 * rows[-1]['truth_recovered']:.1f} % |",
                 flush=True,
             )
         for tau in UNIFORM_S:
@@ -127,11 +133,19 @@ def main() -> None:
                 _live(m, seed=1),
                 [tau] * meas.num_spots,
             )
-        for std in THRESHOLDS_M:
-            policy = AdaptivePolicy(max_dwell_s=60.0, step_s=5.0, max_range_std_m=std)
+        for prob, std in POLICIES:
+            policy = AdaptivePolicy(
+                max_dwell_s=60.0, step_s=5.0, min_probability=prob, max_range_std_m=std
+            )
             result, dwells = _adaptive(meas, policy, seed=1)
             _record(
-                rows, name, ref, truth, f"adaptive (range std <= {100 * std:g} cm)", result, dwells
+                rows,
+                name,
+                ref,
+                truth,
+                f"adaptive (p >= {prob:g}, range std <= {100 * std:g} cm)",
+                result,
+                dwells,
             )
             tau = round(float(np.mean(dwells)), 1)
             m = thin_measurement(meas, tau, rng=THIN_SEED)

@@ -7,14 +7,13 @@ import math
 
 import numpy as np
 import pytest
+from live_helpers import small_settings
 
 from erti.errors import ErtiError
 from erti.evaluate import evaluate
 from erti.live import LiveReconstruction, SpotError
 from erti.preprocess import difference, rebin_time
 from erti.reconstruction import Reconstruction
-
-from live_helpers import small_settings
 
 
 def _feed(live, meas, upto=None):
@@ -100,8 +99,8 @@ def test_equal_dwell_data_are_the_batch_differences(box_measurement):
 def test_unequal_dwell_differences_are_rate_normalised():
     """E[y] = tau_ref (r_hi - r_lo) and Var[y] = tau_ref^2 (r_hi / tau_hi + r_lo / tau_lo)
     for Poisson counts of rates r after dwells tau (checked over many bins)."""
-    from erti.live.data import LiveData
     from erti.live._engine import ReconstructionSettings
+    from erti.live.data import LiveData
 
     rng = np.random.default_rng(0)
     T = 200_000
