@@ -7,8 +7,9 @@ Model (docs/simulator.md): for spot ``k`` and time bin ``i``,
                              + background_counts_per_bin_per_s )            (S.1)
     counts[k, i] ~ Poisson(mean[k, i])                                       (S.2)
 
+plus the optional instrument effects of the 2020 data (eq. S.3, docs/simulator.md), and
 where ``h_k`` is the brute-force transient of the hidden azimuths ``[phi_k + pi, pi]``
-(:func:`erti.render.render_spot_histograms`, erti-model.md section 3) and ``irf`` a Gaussian
+(:func:`erti.render.render_spot_histograms`, docs/model.md) and ``irf`` a Gaussian
 instrument response. The hidden light is rendered by brute force, not by the closed-form
 facet model, so that reconstructions of simulated data are not the model checked against
 itself. The visible-scene light and background are the same for every spot and cancel in
@@ -26,15 +27,23 @@ from typing import Any
 
 import numpy as np
 
-from erti import __version__
+from erti._version import __version__
 from erti.constants import (
     DEFAULT_SPOT_SPAN_RAD,
+    MAX_BIN_WIDTH_S,
+    MAX_DWELL_S,
+    MAX_TOTAL_COUNTS,
+    MAX_WINDOW_S,
+    MIN_BIN_WIDTH_S,
+    MIN_DWELL_S,
+    MIN_SPOT_SPAN_RAD,
     NATIVE_BIN_WIDTH_S,
     NATIVE_NUM_BINS,
     SPEED_OF_LIGHT_M_PER_S,
 )
 from erti.errors import ErtiError
 from erti.irf import gaussian_irf
+from erti.limits import check_memory, short_repr
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 from erti.render import DEFAULT_PATCH_SIZE_M, render_spot_histograms
 from erti.scene import Scene
@@ -90,6 +99,24 @@ class Acquisition:
         Visible-scene light, the same in every bin of every spot (counts/bin/s), >= 0.
     background_counts_per_bin_per_s : float
         Ambient light and dark counts (counts/bin/s), >= 0.
+
+    Instrument effects (eq. S.3; all off by default; docs/simulator.md)
+    -----------------------------------------------------------------
+    pedestal_fraction : float
+        ``F``: each spot gets a flat level ``F`` times its mean hidden count per bin, >= 0
+        (its difference is then the fraction ``F / (1 + F)`` of the wedge's mean).
+    late_light_counts_per_s : float
+        Late light per second and radian of the spot's hidden azimuth range at the start
+        of its tail (counts/bin/s/rad), >= 0; needs a ceiling (its onset).
+    late_light_exponent : float
+        Radial fall-off ``p`` of the late light, in [2, 10].
+    visible_feature_counts_per_s : float
+        Counts per second of a visible-side return seen by every spot, >= 0.
+    visible_feature_range_m : float
+        Its one-way range (m), > 0.
+    visible_delay_s : float
+        Its delay at the last spot relative to the first (s), growing linearly over the
+        scan.
     """
 
     num_spots: int = 45
@@ -102,6 +129,12 @@ class Acquisition:
     gain: float = CALIBRATED_GAIN
     visible_counts_per_bin_per_s: float = CALIBRATED_VISIBLE_COUNTS_PER_BIN_PER_S
     background_counts_per_bin_per_s: float = CALIBRATED_BACKGROUND_COUNTS_PER_BIN_PER_S
+    pedestal_fraction: float = 0.0
+    late_light_counts_per_s: float = 0.0
+    late_light_exponent: float = 6.0
+    visible_feature_counts_per_s: float = 0.0
+    visible_feature_range_m: float = 3.04
+    visible_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -111,31 +144,62 @@ class Acquisition:
 
         def bad(key: str, what: str) -> ErtiError:
             return ErtiError(
-                f"{source}: acquisition.{key} must be {what}, got {getattr(self, key)!r}"
+                f"{source}: acquisition.{key} must be {what}, got {short_repr(getattr(self, key))}"
             )
 
         def number(key: str) -> float | None:
             v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise bad(key, "a finite number")
-            return float(v)
+            try:
+                v = float(v)
+            except OverflowError:
+                raise bad(key, "a finite number") from None
+            if not math.isfinite(v):
+                raise bad(key, "a finite number")
+            return v
 
         for key, low in (("num_spots", 2), ("num_bins", 1)):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise bad(key, f"an integer >= {low}")
-        if not 0 < number("spot_span_rad") <= math.pi:
-            raise bad("spot_span_rad", "in (0, pi] rad")
+        if not MIN_SPOT_SPAN_RAD <= number("spot_span_rad") <= math.pi:
+            raise bad("spot_span_rad", f"in [{MIN_SPOT_SPAN_RAD:.4f}, pi] rad (5 to 180 deg)")
         for key in ("bin_width_s", "dwell_s"):
             if not number(key) > 0:
                 raise bad(key, "> 0 (seconds)")
-        if self.first_bin_s is not None:
-            number("first_bin_s")
-        if self.irf_fwhm_s is not None and not number("irf_fwhm_s") > 0:
-            raise bad("irf_fwhm_s", "> 0 (seconds) or null")
-        for key in ("gain", "visible_counts_per_bin_per_s", "background_counts_per_bin_per_s"):
-            if not number(key) >= 0:
-                raise bad(key, ">= 0")
+        if not MIN_BIN_WIDTH_S <= self.bin_width_s <= MAX_BIN_WIDTH_S:
+            raise bad("bin_width_s", f"in [{MIN_BIN_WIDTH_S:g}, {MAX_BIN_WIDTH_S:g}] s")
+        if not MIN_DWELL_S <= self.dwell_s <= MAX_DWELL_S:
+            raise bad("dwell_s", f"in [{MIN_DWELL_S:g}, {MAX_DWELL_S:g}] s")
+        if self.num_bins * self.bin_width_s > MAX_WINDOW_S:
+            raise bad("num_bins", f"such that num_bins x bin_width_s <= {MAX_WINDOW_S:g} s")
+        # counts, the rendered transient, the mean and the Poisson draw: ~6 float64 arrays
+        check_memory(
+            6.0 * 8 * self.num_spots * self.num_bins,
+            f"simulating {self.num_spots} spots x {self.num_bins} bins",
+            source,
+        )
+        if self.first_bin_s is not None and not abs(number("first_bin_s")) <= MAX_WINDOW_S:
+            raise bad("first_bin_s", f"within +-{MAX_WINDOW_S:g} s or null")
+        if self.irf_fwhm_s is not None and not 0 < number("irf_fwhm_s") <= 1e-8:
+            raise bad("irf_fwhm_s", "in (0, 1e-8] seconds or null")
+        for key in (
+            "gain",
+            "visible_counts_per_bin_per_s",
+            "background_counts_per_bin_per_s",
+            "pedestal_fraction",
+            "late_light_counts_per_s",
+            "visible_feature_counts_per_s",
+        ):
+            if not 0 <= number(key) <= 1e12:
+                raise bad(key, "in [0, 1e12]")
+        if not 2.0 <= number("late_light_exponent") <= 10.0:
+            raise bad("late_light_exponent", "in [2, 10]")
+        if not 0 < number("visible_feature_range_m") <= 1e3:
+            raise bad("visible_feature_range_m", "in (0, 1000] m")
+        if not abs(number("visible_delay_s")) <= 1e-6:
+            raise bad("visible_delay_s", "within +-1e-6 s")
 
     def to_dict(self) -> dict:
         """Plain-data form (the ``acquisition`` mapping of a scene file)."""
@@ -186,22 +250,11 @@ def _parse_scene_dict(d: Any, source: str, default_name: str) -> tuple[Scene, Ac
 
 
 def _parse_text(text: str, source: str, suffix: str) -> Any:
-    if suffix == ".json":
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ErtiError(
-                f"{source}: malformed JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
-            ) from None
-    import yaml
+    from erti.io.structured import parse_json, parse_yaml
 
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ErtiError(f"{source}: malformed YAML: {problem}{where}") from None
+    if suffix == ".json":
+        return parse_json(text, source)
+    return parse_yaml(text, source)
 
 
 def load_scene_file(path: str | Path) -> tuple[Scene, Acquisition]:
@@ -232,13 +285,12 @@ def load_scene_file(path: str | Path) -> tuple[Scene, Acquisition]:
     ErtiError
         Missing or malformed file, unknown keys, impossible values (naming the key).
     """
+    from erti.io.files import read_text
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ErtiError(f"{path}: no such scene file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ErtiError(f"{path}: cannot read scene file: {exc}") from None
+    if not path.exists() and not path.is_symlink():
+        raise ErtiError(f"{path}: no such scene file")
+    text = read_text(path, "scene file")
     data = _parse_text(text, str(path), path.suffix.lower())
     return _parse_scene_dict(data, str(path), path.stem)
 
@@ -270,8 +322,8 @@ def load_scene(name_or_path: str | Path) -> tuple[Scene, Acquisition]:
         If it is neither an existing file nor a built-in name.
     """
     path = Path(name_or_path)
-    if path.is_file():
-        return load_scene_file(path)
+    if path.exists():
+        return load_scene_file(path)  # refuses a directory or a FIFO with one line
     files = _builtin_files()
     name = str(name_or_path)
     if name in files:
@@ -316,6 +368,43 @@ def resolve_first_bin_s(scene: Scene, acquisition: Acquisition) -> float:
     return math.floor((near_s - 0.1 * window_s) / acquisition.bin_width_s) * acquisition.bin_width_s
 
 
+#: Most surface patches a simulation may render (about 3 minutes on one core; the
+#: built-in staircase needs about 1.2 million).
+MAX_RENDER_PATCHES = 50_000_000
+
+
+def check_simulation_size(
+    scene: Scene, acquisition: Acquisition, patch_size_m: float, source: str = "scene"
+) -> None:
+    """Refuse a simulation whose brute-force rendering would take hours.
+
+    The work is the number of surface patches: wall and cylinder areas, and the ceiling
+    over the window's range (``c / 2`` times the window's end) within the wedges'
+    span, each divided by ``patch_size_m ** 2``.
+
+    Raises
+    ------
+    ErtiError
+        With the estimated number of patches, if above :data:`MAX_RENDER_PATCHES`.
+    """
+    acq = acquisition
+    if not (math.isfinite(patch_size_m) and patch_size_m > 0):
+        raise ErtiError(f"{source}: patch size must be a positive number of metres")
+    area = sum(math.dist(w.p0, w.p1) * w.height_m for w in scene.walls)
+    area += sum(2 * math.pi * c.radius_m * c.height_m for c in scene.cylinders)
+    if scene.ceiling is not None:
+        t_end = (acq.first_bin_s or 0.0) + acq.num_bins * acq.bin_width_s
+        reach = 0.5 * SPEED_OF_LIGHT_M_PER_S * max(0.0, t_end)
+        area += 0.5 * acq.spot_span_rad * reach**2
+    patches = area / patch_size_m**2
+    if patches > MAX_RENDER_PATCHES:
+        raise ErtiError(
+            f"{source}: rendering would take {patches:.3g} surface patches of "
+            f"{patch_size_m * 100:g} cm, more than {MAX_RENDER_PATCHES:.3g} (hours of work); "
+            "use a smaller scene, fewer bins or a larger patch"
+        )
+
+
 def _irf(acquisition: Acquisition) -> np.ndarray | None:
     if acquisition.irf_fwhm_s is None:
         return None
@@ -341,6 +430,8 @@ def expected_counts(
         Expected counts over the dwell time.
     """
     acq = Acquisition() if acquisition is None else acquisition
+    patch = DEFAULT_PATCH_SIZE_M if patch_size_m is None else patch_size_m
+    check_simulation_size(scene, acq, patch, scene.name or "scene")
     angles = default_spot_angles_rad(acq.num_spots, acq.spot_span_rad)
     hidden = render_spot_histograms(
         scene,
@@ -353,7 +444,60 @@ def expected_counts(
     )
     flat = acq.visible_counts_per_bin_per_s + acq.background_counts_per_bin_per_s
     # eq. (S.1); the IRF tail may ring to -1e-20: clip to a valid Poisson mean
-    return np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+    mean = np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+    return mean + instrument_effects(scene, acq, angles, acq.dwell_s * acq.gain * hidden)
+
+
+#: Length (m) of the late light's linear rise after the ceiling onset (its plateau).
+LATE_LIGHT_RAMP_M = 0.6
+
+
+def instrument_effects(
+    scene: Scene, acq: Acquisition, angles_rad: np.ndarray, hidden_counts: np.ndarray
+) -> np.ndarray:
+    """Expected counts of the 2020 instrument's extra light, eq. (S.3).
+
+    For spot ``s`` (angle ``phi_s``, hidden azimuth range ``|phi_s|``) at bin range ``R``:
+
+    * pedestal ``F * mean_i hidden_s[i]`` (flat);
+    * late light ``dwell * A * |phi_s| * ramp(R) * (R_t / max(R, R_t))^p``, ``ramp``
+      rising linearly from 0 at the ceiling height ``z_c`` to 1 at
+      ``R_t = z_c + LATE_LIGHT_RAMP_M``, blurred by the IRF;
+    * a visible-side return of ``dwell * V`` counts at range ``r_v``, delayed by
+      ``visible_delay_s * s / (S - 1)``, shaped by the IRF (Gaussian integrated over bins).
+
+    Returns
+    -------
+    ndarray of shape (num_spots, num_bins)
+        Zeros when every effect is off.
+    """
+    S, T = hidden_counts.shape
+    out = np.zeros((S, T))
+    if acq.pedestal_fraction > 0:
+        out += acq.pedestal_fraction * hidden_counts.mean(axis=1, keepdims=True)
+    first = resolve_first_bin_s(scene, acq)
+    edges_m = 0.5 * SPEED_OF_LIGHT_M_PER_S * (first + acq.bin_width_s * np.arange(T + 1))
+    centres_m = 0.5 * (edges_m[:-1] + edges_m[1:])
+    irf = _irf(acq)
+    if acq.late_light_counts_per_s > 0 and scene.ceiling is not None:
+        z_c = scene.ceiling.height_m
+        r_t = z_c + LATE_LIGHT_RAMP_M
+        ramp = np.clip((centres_m - z_c) / LATE_LIGHT_RAMP_M, 0.0, 1.0)
+        shape = ramp * (r_t / np.maximum(centres_m, r_t)) ** acq.late_light_exponent
+        if irf is not None:
+            shape = np.convolve(shape, irf, mode="same")
+        out += acq.dwell_s * acq.late_light_counts_per_s * np.abs(angles_rad)[:, None] * shape
+    if acq.visible_feature_counts_per_s > 0:
+        from scipy.special import ndtr
+
+        sigma_m = 0.5 * SPEED_OF_LIGHT_M_PER_S * (acq.irf_fwhm_s or acq.bin_width_s) / 2.3548
+        frac = np.arange(S) / max(S - 1, 1)
+        centre = acq.visible_feature_range_m + 0.5 * SPEED_OF_LIGHT_M_PER_S * (
+            acq.visible_delay_s * frac
+        )
+        cdf = ndtr((edges_m[None, :] - centre[:, None]) / sigma_m)
+        out += acq.dwell_s * acq.visible_feature_counts_per_s * np.diff(cdf, axis=1)
+    return out
 
 
 def simulate(
@@ -386,6 +530,12 @@ def simulate(
     acq = Acquisition() if acquisition is None else acquisition
     rng = np.random.default_rng(rng)
     mean = expected_counts(scene, acq, patch_size_m=patch_size_m)
+    total = float(mean.sum())
+    if not total <= 0.5 * MAX_TOTAL_COUNTS:
+        raise ErtiError(
+            f"{scene.name or 'scene'}: the simulation expects {total:.3g} photons in all, "
+            "more than a measurement can hold (2**53); lower the albedos, gain or dwell"
+        )
     counts = rng.poisson(mean)  # eq. (S.2)
     notes = "simulated by erti.simulate (brute-force renderer); acquisition: " + json.dumps(
         acq.to_dict(), sort_keys=True
