@@ -14,9 +14,9 @@ from typing import NamedTuple
 import numpy as np
 
 from erti.inference.init import _ceiling_fit_score, wall_templates
-from erti.inference.moves import BirthDeath, CeilingMove, DilateErode, Mark, Shift
+from erti.inference.levels import build_moves, build_posterior
+from erti.inference.nuisance import build_nuisance, marginal_terms
 from erti.inference.posterior import LevelData, Posterior
-from erti.inference.run import build_posterior
 from erti.inference.sampler import ChainResult, run_chain
 from erti.inference.settings import ReconstructionSettings, load_settings
 from erti.inference.state import State
@@ -39,13 +39,12 @@ __all__ = [
     "load_settings",
     "make_posterior",
     "make_state",
+    "nuisance_fields",
     "run_moves",
     "split_rhat",
     "summarise",
     "wall_templates",
 ]
-
-_MOVE_ORDER = ("birth_death", "dilate_erode", "shift", "mark", "ceiling")
 
 
 class Run(NamedTuple):
@@ -89,18 +88,9 @@ def make_state(
 
 
 def _moves(post: Posterior, s: ReconstructionSettings, with_ceiling: bool):
-    step = post.data.range_step_m
-    table = {
-        "birth_death": lambda: BirthDeath(post),
-        "dilate_erode": lambda: DilateErode(post, int(round(s.dilate_offset_m / step))),
-        "shift": lambda: Shift(post, s.shift_std_m / step),
-        "mark": lambda: Mark(s.mark_step_std),
-        "ceiling": lambda: CeilingMove(s.ceiling_step_std),
-    }
-    names = [
-        n for n in _MOVE_ORDER if s.move_weights.get(n, 0) > 0 and (with_ceiling or n != "ceiling")
-    ]
-    return [table[n]() for n in names], [s.move_weights[n] for n in names]
+    if not with_ceiling and s.move_weights.get("ceiling", 0) > 0:
+        s = s.replace(move_weights={**s.move_weights, "ceiling": 0.0})
+    return build_moves(post, s)
 
 
 def run_moves(
@@ -149,7 +139,8 @@ def summarise(
     state : State
         The post-processed MAP.
     stats : list of dict
-        As :func:`erti.inference.summary.facet_statistics`.
+        Per facet (wedge order): ``wedge`` (local), ``map``, ``mean``, ``std`` (physical
+        rows of 4) and ``existence``, as :func:`erti.inference.summary.facet_statistics`.
     fallback : list of int
         Wedges (local indices) reported at their MAP values.
     """
@@ -167,11 +158,63 @@ def summarise(
         samples=samples,
     )
     stats = facet_statistics(state, post, [chain], match_radius_m=s.match_radius_m)
-    fallback = coherent_estimates(stats, post, state, s.max_mean_loglik_loss)
-    return state, stats, fallback
+    stats, fallback = coherent_estimates(stats, post, state, s.max_mean_loglik_loss)
+    plain = [
+        {"wedge": f.wedge, "map": f.map, "mean": f.mean, "std": f.std, "existence": f.existence}
+        for f in stats
+    ]
+    return state, plain, fallback
 
 
 def ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z) -> tuple[float, float]:
     """Summed chi^2 reduction of "best wall + ceiling at height ``z``" fits over wedges,
     and the median ceiling amplitude (the batch initialisation's ceiling score)."""
     return _ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z)
+
+
+def nuisance_fields(counts, y, inv_var, gate, centres_m, bin_width_s, irf, settings) -> dict:
+    """The :class:`LevelData` nuisance fields of some wedges, estimated as the batch level
+    setup does (:func:`erti.inference.nuisance.build_nuisance` on these wedges' data).
+
+    Parameters
+    ----------
+    counts : ndarray of shape (L + 1, T)
+        The wedges' spot histograms (rebinned; rate-normalised for unequal dwells).
+    y, inv_var : ndarray of shape (L, T)
+    gate : ndarray of shape (T,), bool
+    centres_m : ndarray of shape (T,)
+    bin_width_s : float
+    irf : ndarray
+    settings : ReconstructionSettings
+
+    Returns
+    -------
+    dict
+        ``nuis_basis``, ``nuis_bw``, ``nuis_a_inv``, ``nuis_b0``, ``nuis_const``,
+        ``nuis_mean``, ``nuis_std``; and ``fixed`` (L, T), the prior-mean nuisance signal
+        the initial estimates remove from ``y``.
+    """
+    s = settings
+    nuis = build_nuisance(
+        counts,
+        y,
+        inv_var,
+        gate,
+        centres_m,
+        bin_width_s,
+        irf,
+        pedestal=s.pedestal,
+        late_light=s.late_light,
+        visible_shift=s.visible_shift,
+    )
+    bw_, a_inv, b0, const = marginal_terms(nuis.basis, nuis.prior_mean, nuis.prior_std, y, inv_var)
+    return {
+        "nuis_basis": np.ascontiguousarray(nuis.basis),
+        "nuis_bw": bw_,
+        "nuis_a_inv": a_inv,
+        "nuis_b0": b0,
+        "nuis_const": const,
+        "nuis_mean": np.ascontiguousarray(nuis.prior_mean),
+        "nuis_std": np.ascontiguousarray(nuis.prior_std),
+        "fixed": np.einsum("lj,ljt->lt", nuis.prior_mean, nuis.basis),
+    }

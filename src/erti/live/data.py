@@ -14,6 +14,8 @@ every wedge at once. Here the same quantities grow with the spots:
   bin total) is updated with every spot; the **range grid** is fixed from the first two
   spots' gate (or the settings' ``min_range_m``/``max_range_m``), so that facet range
   cells keep their meaning as spots arrive;
+* the **nuisance terms** of the likelihood (:mod:`erti.inference.nuisance`: the
+  pedestal, ...) are estimated as the batch does, on the wedges of each sampler run;
 * the **matched filter** (candidate ranges and the best single facet) is computed for
   the new wedge only, with wall templates cached per model half-angle and ceiling height;
 * the **ceiling** (height by the batch's "best wall + ceiling" score, a grid search) and
@@ -203,6 +205,17 @@ class LiveData:
         """Inverse variance of wedge ``k``, zero outside the current gate."""
         return np.where(self.gate, 1.0 / self.var[k], 0.0)
 
+    def nuisance(self, lo: int, hi: int) -> dict:
+        """Nuisance fields of wedges ``lo .. hi - 1`` (see :func:`_engine.nuisance_fields`),
+        estimated from these wedges' spots (rate-normalised to the reference dwell)."""
+        ref = self.reference_dwell_s
+        counts = np.array([self.counts[j] * (ref / self.dwell_s[j]) for j in range(lo, hi + 1)])
+        y = np.ascontiguousarray([self.y[k] for k in range(lo, hi)], dtype=float)
+        w = np.ascontiguousarray([self.inv_var(k) for k in range(lo, hi)], dtype=float)
+        return _engine.nuisance_fields(
+            counts, y, w, self.gate, self.centres_m, self.bin_width_s, self.irf, self.settings
+        )
+
     def level(self, lo: int, hi: int):
         """:class:`LevelData` of wedges ``lo .. hi - 1`` (their global indices kept)."""
         idx = np.arange(lo, hi)
@@ -210,7 +223,10 @@ class LiveData:
         half = 0.5 * (edges[:, 1] - edges[:, 0]) * self.settings.width_factor
         lower = np.array([self.counts[k] for k in idx], np.int64)
         upper = np.array([self.counts[k + 1] for k in idx], np.int64)
+        nuis = self.nuisance(lo, hi)
+        nuis.pop("fixed")
         return _engine.level_data(
+            **nuis,
             y=np.ascontiguousarray([self.y[k] for k in idx], dtype=float),
             inv_var=np.ascontiguousarray([self.inv_var(k) for k in idx], dtype=float),
             lower=lower,
@@ -239,7 +255,8 @@ class LiveData:
         (as the batch initialisation).
         """
         hi = self.num_wedges
-        y = np.array(self.y[lo:hi])
+        fixed = self.nuisance(lo, hi)["fixed"]
+        y = np.array(self.y[lo:hi]) - fixed  # as the batch: nuisance prior means removed
         w = np.array([self.inv_var(k) for k in range(lo, hi)])
         half = self.half_angles_rad()[lo:hi]
         g_ref = float(np.median(half))
@@ -265,7 +282,7 @@ class LiveData:
         self.ceiling_height_m = float(grid[j])
         self.ceiling_amp = max(results[j][1], 0.0)
         for k in range(self.num_wedges):
-            self._matched_filter(k)
+            self._matched_filter(k, fixed[k - lo] if k >= lo else None)
         strong = [self.best_amp[k] for k in range(lo, hi) if math.isfinite(self.best_range_m[k])]
         gain = float(np.median(strong)) if strong else 1.0
         self.gain = gain if gain > 0 else 1.0
@@ -302,19 +319,23 @@ class LiveData:
             )
         return self._ceiling_unit[key]
 
-    def _matched_filter(self, k: int) -> None:
+    def _matched_filter(self, k: int, fixed: np.ndarray | None = None) -> None:
         """Candidate-range distribution and best single facet of wedge ``k``.
 
         The score of range ``r`` is the whitened correlation
         ``<f_r, y_k - c_k>_w / sqrt(<f_r, f_r>_w)`` of the data, ceiling removed, with a
         unit wall's response ``f_r`` (erti-model.md section 5); the birth distribution is
-        the squared positive score on the range cells mixed with a uniform floor.
+        the squared positive score on the range cells mixed with a uniform floor. As in
+        the batch, the nuisance terms' prior means (``fixed``, shape (T,); estimated from
+        this wedge alone if not given) are removed from the data first.
         """
+        if fixed is None:
+            fixed = self.nuisance(k, k + 1)["fixed"][0]
         s = self.settings
         half = float(self.half_angles_rad()[k])
         Tm = self._wall_templates(half)
         w = self.inv_var(k)
-        resid = self.y[k] - self.ceiling_amp * self._ceiling_response(half)
+        resid = self.y[k] - fixed - self.ceiling_amp * self._ceiling_response(half)
         num = Tm @ (resid * w)
         den = (Tm * Tm) @ w
         ok = den > 0
