@@ -236,34 +236,69 @@ def write_doc(
         "",
         "## Results",
         "",
-        "| arm | data | rooms | ceiling: 68 % / 95 % posterior interval | ceiling: 68 % / 95 % "
-        "reported | ceiling ranks: chi2 p, KS p | nearest range: 68 % / 95 % posterior "
-        "interval | nearest range: 68 % / 95 % reported | nearest ranks (1 wedge/room): "
-        "chi2 p, KS p | nearest ranks pooled: chi2 p, KS p | median ESS ceiling / nearest "
-        "| stuck traces |",
-        "|:---|:---|---:|:---|:---|:---|:---|:---|:---|:---|:---|---:|",
+        "### Ceiling height",
+        "",
+        "| arm | data | rooms | 68 % posterior interval | 95 % posterior interval "
+        "| 68 % reported | 95 % reported | ranks: chi2 p | ranks: KS p | median ESS |",
+        "|:---|:---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for (arm, control), sm in summaries.items():
-        cu, nu, npu = sm.ceiling_uniformity, sm.nearest_uniformity, sm.nearest_pooled_uniformity
+        cu = sm.ceiling_uniformity
         lines.append(
             f"| {arm} | {control} | {sm.num_rooms} | "
-            f"{_cov(sm.ceiling_coverage[0])} / {_cov(sm.ceiling_coverage[1])} | "
-            f"{_cov(sm.ceiling_reported_coverage[0])} / "
+            f"{_cov(sm.ceiling_coverage[0])} | {_cov(sm.ceiling_coverage[1])} | "
+            f"{_cov(sm.ceiling_reported_coverage[0])} | "
             f"{_cov(sm.ceiling_reported_coverage[1])} | "
-            f"{_p(cu.chi2_p_value)}, {_p(cu.ks_p_value)} | "
-            f"{_cov(sm.nearest_coverage[0])} / {_cov(sm.nearest_coverage[1])} | "
-            f"{_cov(sm.nearest_reported_coverage[0])} / "
+            f"{_p(cu.chi2_p_value)} | {_p(cu.ks_p_value)} | {sm.median_ceiling_ess:.1f} |"
+        )
+    lines += [
+        "",
+        "### Nearest range per wedge",
+        "",
+        "| arm | data | rooms x wedges | 68 % posterior interval | 95 % posterior interval "
+        "| 68 % reported | 95 % reported | ranks, 1 wedge/room: chi2 p, KS p "
+        "| ranks, all wedges: chi2 p, KS p | median ESS | stuck traces |",
+        "|:---|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for (arm, control), sm in summaries.items():
+        nu, npu = sm.nearest_uniformity, sm.nearest_pooled_uniformity
+        lines.append(
+            f"| {arm} | {control} | {sm.nearest_coverage[0].num_intervals} | "
+            f"{_cov(sm.nearest_coverage[0])} | {_cov(sm.nearest_coverage[1])} | "
+            f"{_cov(sm.nearest_reported_coverage[0])} | "
             f"{_cov(sm.nearest_reported_coverage[1])} | "
             f"{_p(nu.chi2_p_value)}, {_p(nu.ks_p_value)} | "
             f"{_p(npu.chi2_p_value)}, {_p(npu.ks_p_value)} | "
-            f"{sm.median_ceiling_ess:.0f} / {sm.median_nearest_ess:.0f} | "
-            f"{100 * sm.stuck_fraction:.0f} % |"
+            f"{sm.median_nearest_ess:.1f} | {100 * sm.stuck_fraction:.0f} % |"
         )
     lines += [
         "",
         "*stuck traces*: (room, wedge) nearest-range traces that never changed over the",
         "post-burn-in draws of both chains. Chi-square with "
         f"{min(20, max(2, num_rooms // 5))} bins for one rank per room.",
+        "",
+        "### Mixing and coverage",
+        "",
+        "The chains' agreement per arm (median over rooms of the worst split R-hat the",
+        "reconstruction reports, of the facet count, ceiling and log posterior), and the",
+        "coverage of the nearest range's 95 % posterior interval by the effective sample",
+        "size of that wedge's trace:",
+        "",
+        "| arm | data | median max R-hat | 95 % coverage, ESS < 10 | ESS 10-100 | ESS >= 100 |",
+        "|:---|:---|---:|---:|---:|---:|",
+    ]
+    for arm, control in summaries:
+        rooms = [r for (a, c, _), r in sorted(records.items()) if (a, c) == (arm, control)]
+        rooms = rooms[:num_rooms]
+        rhat = float(np.nanmedian([r.max_rhat for r in rooms]))
+        ess = np.concatenate([r.nearest_ess for r in rooms])
+        hit = np.concatenate([r.nearest_covered[:, 1] for r in rooms])
+        cells = []
+        for lo, hi in ((0, 10), (10, 100), (100, np.inf)):
+            sel = (np.nan_to_num(ess, nan=1.0) >= lo) & (np.nan_to_num(ess, nan=1.0) < hi)
+            cells.append(f"{100 * hit[sel].mean():.0f} % (n = {sel.sum()})" if sel.any() else "-")
+        lines.append(f"| {arm} | {control} | {rhat:.2f} | " + " | ".join(cells) + " |")
+    lines += [
         "",
         "### Verdict against the target (nominal +- 5 points)",
         "",

@@ -271,29 +271,35 @@ def test_read_samples_nearest_range(tmp_path):
 # --- the whole pipeline ------------------------------------------------------------------
 @pytest.mark.slow
 def test_pipeline_calibration_and_negative_control():
-    """Model-consistent data on a few small rooms; the negative control must fail.
+    """The whole pipeline on model-consistent data; the over-confident control must fail.
 
-    Reduced settings: 13 spots (12 wedges), 10 s dwell, 600 moves per wedge per level.
+    Reduced settings (8 rooms, 13 spots = 12 wedges, 10 s dwell, 1000 moves per wedge per
+    level): about 16 x 2 s of reconstruction on a free 2-core machine, plus numba's
+    compilation when cold. At this budget the chains barely mix (median ESS of a
+    wedge's nearest range ~2, docs/calibration.md), so the honest intervals are not
+    asserted to be calibrated (they are not: ~70 % for 95 %); what is asserted is that
+    the truth is paired with the right draws (an honest coverage far above what
+    misaligned wedges would give) and that a likelihood claiming a quarter of the true
+    noise (counts x 16: the study's x 4 construction made unmistakable for 8 rooms) is
+    caught.
     """
     acq = Acquisition(num_spots=13, dwell_s=10.0)
-    settings = ReconstructionSettings(iterations=600)
-    rooms = {"as measured": [], "counts x4": []}
-    for i in range(6):
+    settings = ReconstructionSettings(iterations=1000)
+    rooms = {"as measured": [], "counts x16": []}
+    for i in range(8):
         room = random_room(100 + i)
         meas, facets = model_measurement(room, acq, rng=200 + i)
-        for control, m in (("as measured", meas), ("counts x4", overconfident(meas, 4))):
+        for control, m in (("as measured", meas), ("counts x16", overconfident(meas, 16))):
             result, draws = reconstruct_with_draws(m, settings, seed=i)
-            assert draws.nearest_range_m.shape[2] == len(result.wedges)
+            assert draws.nearest_range_m.shape[2] == len(result.wedges) == 12
             ceiling, nearest = facet_truth(room, facets, result, settings.min_height_m)
             rooms[control].append(calibrate_room(result, draws, ceiling, nearest, rng=i))
-    good, bad = (summarise(rooms[c], rng=0) for c in ("as measured", "counts x4"))
-    # the over-confident likelihood must fail: pooled ranks far from uniform, and its
-    # 95 % intervals cover clearly less often than those of the honest likelihood
-    assert bad.nearest_pooled_uniformity.chi2_p_value < 1e-3
-    n_good, n_bad = good.nearest_coverage[1], bad.nearest_coverage[1]
+    good, bad = (summarise(rooms[c], rng=0).nearest_coverage[1] for c in rooms)
+    assert good.num_intervals == bad.num_intervals == 96
+    assert good.fraction > 0.6  # misaligned truths and draws would cover almost nothing
+    assert bad.fraction < 0.75  # nominal 95 %
     table = [
-        [n_good.num_covered, n_good.num_intervals - n_good.num_covered],
-        [n_bad.num_covered, n_bad.num_intervals - n_bad.num_covered],
+        [good.num_covered, good.num_intervals - good.num_covered],
+        [bad.num_covered, bad.num_intervals - bad.num_covered],
     ]
-    assert n_good.fraction > n_bad.fraction
     assert stats.fisher_exact(table, alternative="greater").pvalue < 1e-3
