@@ -97,6 +97,46 @@ def load_records(path: Path) -> dict[tuple[str, str, int], RoomCalibration]:
     return out
 
 
+#: The interpretation of the tables, written after looking at them (kept in the script so
+#: that the page is regenerated whole; revise it when the numbers change).
+READING = [
+    "* **The sampler does not mix at the default budget, and that dominates everything",
+    "  else.** The ceiling's effective sample size is a few draws per room (its move has",
+    "  weight 0.005 and a 2 % step against a posterior a millimetre wide), a wedge's",
+    "  nearest range has an ESS of ~15 out of 1500 draws, and the two chains disagree",
+    "  (median worst split R-hat well above 1.1, table above). SBC then tests the spread",
+    "  of two nearly frozen chains, not the posterior: its ranks are coarse (a few kept",
+    "  draws per room), so the tests have little power per room, and the coverage of",
+    "  a wedge improves with its ESS (the mixing table).",
+    "* **Nearest range, model-consistent data**: the intervals under-cover (95 % posterior",
+    "  intervals cover well below 95 %) and the pooled ranks slope: the truth sits below",
+    "  the draws more often than above (the posterior's nearest facet tends to lie",
+    "  behind the true one). One mechanism pushes that way: a draw that lacks the",
+    "  wedge's nearest facet takes the next surface or `inf`; this study did not isolate",
+    "  how much of the slope it explains. (The range grid is not the cause: in these",
+    "  simulations the gate is open from 0.05 m.)",
+    "  The one-wedge-per-room ranks (50 independent ranks) do not detect this at this",
+    "  sample size; the pooled ranks do, but their p-values overstate independence.",
+    "* **Nearest range, simulator data**: the same picture with model mismatch added",
+    "  (corners and cylinders inside a wedge are not one plane); the coverage is about",
+    "  the same as on model-consistent data, so at this budget the mixing, not the",
+    "  physics, is the main limit.",
+    "* **Ceiling**: the posterior intervals cover near nominal on model-consistent data,",
+    "  but the negative control does not reduce that coverage: with an ESS of ~2-4 the",
+    "  ceiling interval is the distance between where the chains sat, not the",
+    "  likelihood's width, so the ceiling's calibration is **not shown** by this study",
+    "  (the *reported* 68 % interval, MAP +- std, covers far less than 68 %).",
+    "* **Negative control**: on the nearest range it fails as it must (coverage drops by",
+    "  20-30 points, pooled ranks U-shaped), so the machinery can see over-confidence;",
+    "  on the ceiling it does not fail, for the reason above.",
+    "* **Target** (68 % and 95 % within +- 5 points over >= 50 rooms): met only where",
+    "  the verdict above says *within*; it is not met for the nearest range at the",
+    "  default settings. What would fix it is issue 8's part 1 (mixing: a joint move of",
+    "  the ceiling with the facets, tempering, more chains); this study is the check to",
+    "  rerun when that lands.",
+]
+
+
 def rank_figure(rooms: list[RoomCalibration], title: str, path: Path, rng_seed: int) -> None:
     import matplotlib
 
@@ -327,7 +367,7 @@ def write_doc(
             for n, t in unif
         )
         lines.append(f"* **{arm}, {control}**: " + "; ".join(checks) + f". {verdict}.")
-    lines += ["", "## Rank histograms", ""]
+    lines += ["", "### Reading the results", ""] + READING + ["", "## Rank histograms", ""]
     for arm, control in summaries:
         tag = f"sbc_{arm}_{'control' if control != 'as measured' else 'measured'}.png"
         lines += [f"**{arm}, {control}**", "", f"![ranks {arm} {control}](figures/{tag})", ""]
@@ -348,6 +388,23 @@ def write_doc(
         "the ceiling), at least 0.5 m from the walls and from each other (redrawn up to 50",
         "times, else dropped). Acquisition: erti's calibrated 2020-like defaults (45",
         "spots, 30 s dwell, 16 ps bins, 100 ps IRF).",
+        "",
+        "## Tests of the machinery (`tests/test_calibration.py`)",
+        "",
+        "* exact draws from a conjugate normal posterior give uniform ranks (chi-square and",
+        "  KS p > 1e-3 over 1000 simulations); a posterior half or twice as wide, or",
+        "  shifted by half its std, fails (p < 1e-6); the coverage of exact and too-narrow",
+        "  intervals matches the analytic normal value;",
+        "* the ESS of AR(1) chains matches `N (1 - rho)/(1 + rho)` within 10 %; unthinned",
+        "  draws of a slowly mixing exact chain (rho = 0.999) give non-uniform ranks, the",
+        "  thinned ones uniform ranks (Talts et al.'s section 5.1 effect and its cure);",
+        "* the room generator keeps its clearances and its truncated Gamma ceiling (KS);",
+        "  the facet form crosses each bisector where erti.evaluate's ray casting finds the",
+        "  true surfaces; the HDF5 adapter's nearest ranges on a hand-written file;",
+        "* slow: the whole pipeline on 8 small rooms (12 wedges, 1000 moves per wedge per",
+        "  level), honest and with counts x 16; the control's 95 % coverage must fall below",
+        "  75 % and clearly below the honest one (Fisher p < 1e-3). About 16 x 2 s of",
+        "  reconstruction on a free 2-core machine plus numba compilation when cold.",
         "",
     ]
     path = REPO / "docs" / "calibration.md"
