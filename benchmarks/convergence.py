@@ -11,7 +11,11 @@ loaded, kernels compiled) and prints, per file:
   sampling (slowest chain), summary, total; and the CPU seconds of the whole run
   (this process and its chain workers), which the load of a shared machine inflates
   less than wall time;
-* bulk ESS per second of wall time and per CPU second (the smallest of the three).
+* ``idle``: the wall time this run would take on an idle machine with a core per chain,
+  estimated from CPU seconds (initialisation + the slowest chain's CPU time per level +
+  summary); on the shared 2-core machine the measured wall time is inflated by the
+  other jobs, the CPU time much less;
+* the smallest bulk ESS of the three per second of wall time and per idle-second.
 
 ``--set KEY=VALUE`` (repeatable) overrides a setting on top of the preset, to compare
 sampler options (e.g. ``--set chains=4``). Prints only; never asserts on time.
@@ -57,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], help="KEY=VALUE setting override")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    paths = sorted(args.data.glob("*_30s.mat"))
+    paths = sorted(p for p in args.data.glob("*_30s.mat") if not p.name.startswith("reference"))
     if args.files:
         wanted = args.files.split(",")
         paths = [p for p in paths if any(w in p.stem for w in wanted)]
@@ -78,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     header = (
         f"{'file':22s} {'preset':8s} {'R-hat n/ceil/lp':>17s} {'bulk ESS n/ceil/lp':>19s} "
         f"{'init':>5s} {'levels':>11s} {'summ':>5s} {'wall':>5s} {'cpu':>5s} "
-        f"{'ESS/s':>6s} {'ESS/cpu-s':>9s}"
+        f"{'idle':>5s} {'ESS/s':>6s} {'ESS/idle-s':>10s}"
     )
     for preset in args.presets.split(","):
         try:
@@ -98,12 +102,13 @@ def main(argv: list[str] | None = None) -> int:
             ess = [d["ess_bulk"][q] for q in QUANTITIES]
             least = min(e for e in ess if e == e) if any(e == e for e in ess) else float("nan")
             levels = "+".join(f"{s:.1f}" for s in tm["levels_s"])
+            idle = tm["initialisation_cpu_s"] + sum(tm["levels_cpu_s"]) + tm["summary_cpu_s"]
             print(
                 f"{path.stem:22s} {preset:8s} "
                 f"{' '.join(f'{r:5.2f}' for r in rhat):>17s} "
                 f"{' '.join(f'{e:6.0f}' for e in ess):>19s} "
                 f"{tm['initialisation_s']:5.2f} {levels:>11s} {tm['summary_s']:5.2f} "
-                f"{wall:5.1f} {cpu:5.1f} {least / wall:6.1f} {least / cpu:9.1f}",
+                f"{wall:5.1f} {cpu:5.1f} {idle:5.1f} {least / wall:6.1f} {least / idle:10.1f}",
                 flush=True,
             )
     return 0

@@ -217,13 +217,13 @@ def test_config_file(box_file, tmp_path, suffix):
             "--config",
             str(config),
             "--iterations",
-            "10",
+            "16",
             "--quiet",
         ]
     )
     assert rc == 0, err
     s = json.loads(out.read_text())["settings"]
-    assert (s["iterations"], s["chains"]) == (10, 1)
+    assert (s["iterations"], s["chains"]) == (16, 1)
 
 
 def _one_line_error(rc: int, err: str) -> None:
@@ -338,14 +338,63 @@ def test_missing_output_folder(box_file, tmp_path):
 
 
 def test_very_short_run_still_writes_strict_json(box_file, tmp_path):
-    """Two moves per wedge leave too few samples for R-hat: the file stays valid JSON."""
+    """16 moves per wedge: 2 chains of 4 samples, R-hat and ESS barely defined (or not),
+    the file stays valid JSON."""
     out = tmp_path / "out.json"
     rc, stdout, err = _run(
-        ["reconstruct", str(box_file), "-o", str(out), "--iterations", "2", "--quiet"]
+        ["reconstruct", str(box_file), "-o", str(out), "--iterations", "16", "--quiet"]
     )
     assert rc == 0, err
     json.loads(out.read_text(), parse_constant=pytest.fail)
-    assert "r-hat" in stdout.lower()
+    assert "r-hat" in stdout.lower() and "ess" in stdout.lower()
+
+
+def test_budget_too_small_for_ess_is_an_error(box_file, tmp_path):
+    """Two moves per wedge leave one sample per chain: no ESS can be estimated."""
+    out = tmp_path / "out.json"
+    rc, _, err = _run(["reconstruct", str(box_file), "-o", str(out), "--iterations", "2"])
+    _one_line_error(rc, err)
+    assert "effective sample size" in err and not out.exists()
+
+
+def test_unknown_preset(box_file, tmp_path):
+    rc, _, err = _run(
+        ["reconstruct", str(box_file), "-o", str(tmp_path / "o.json"), "--preset", "turbo"]
+    )
+    _one_line_error(rc, err)
+    assert "turbo" in err and "fast" in err
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("tempering_rungs: 0\n", "tempering_rungs"),
+        ("tempering_rungs: 17\n", "tempering_rungs"),
+        ("tempering_rungs: -2\n", "tempering_rungs"),
+        ("tempering_max_temperature: 0.5\n", "tempering_max_temperature"),
+        ("chains: 65\n", "chains"),
+        ("chains: -1\n", "chains"),
+    ],
+)
+def test_impossible_ladder_or_chain_count(box_file, tmp_path, text, key):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(text)
+    rc, _, err = _run(
+        ["reconstruct", str(box_file), "-o", str(tmp_path / "o.json"), "--config", str(cfg)]
+    )
+    _one_line_error(rc, err)
+    assert key in err
+
+
+def test_fast_preset_runs_and_records_its_settings(box_file, tmp_path):
+    out = tmp_path / "out.json"
+    rc, _, err = _run(["reconstruct", str(box_file), "-o", str(out), "--preset", "fast", "--quiet"])
+    assert rc == 0, err
+    from erti.inference.settings import PRESETS
+
+    settings = json.loads(out.read_text())["settings"]
+    for key, value in PRESETS["fast"].items():
+        assert settings[key] == value
 
 
 def _erti_executable() -> str:
@@ -384,3 +433,73 @@ def test_installed_command(box_file, tmp_path):
     assert bad.returncode == 2
     assert bad.stderr.startswith("erti: error: ") and bad.stderr.count("\n") == 1
     assert json.loads(out.read_text()) == d
+
+
+def _children(pid: int) -> list[int]:
+    """Child process ids of ``pid`` (Linux /proc)."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        with contextlib.suppress(OSError):
+            out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has exited
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+@pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_signal_stops_the_workers_and_keeps_the_outputs(box_file, tmp_path, sig, code):
+    """A signal to the main process while the chains run: workers stopped, the existing
+    output untouched, no partial file, exit 130 (SIGINT) or 143 (SIGTERM), one line."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "out.json"
+    out.write_bytes(PRECIOUS)
+    proc = subprocess.Popen(
+        [
+            _erti_executable(),
+            "reconstruct",
+            str(box_file),
+            "-o",
+            str(out),
+            "--iterations",
+            "200000",
+            "--chains",
+            "2",
+            "--samples",
+            str(tmp_path / "s.h5"),
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        workers: list[int] = []
+        while len(workers) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+            workers = [c for c in _children(proc.pid) if _alive(c)]
+        assert len(workers) >= 2, "the chain workers never started"
+        time.sleep(1.0)  # the workers are sampling
+        os.kill(proc.pid, getattr(signal, sig))
+        # generous: the shared test machine may be loaded; the stop itself is immediate
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == code, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("erti: "), stderr
+    assert not any(_alive(w) for w in workers)
+    assert out.read_bytes() == PRECIOUS
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]

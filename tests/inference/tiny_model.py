@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from erti.inference.moves import BirthDeath, CeilingMove, DilateErode, Mark, Shift
+from erti.inference.moves import BirthDeath, CeilingJoint, CeilingMove, DilateErode, Mark, Shift
 from erti.inference.posterior import LevelData, Posterior
 from erti.inference.prior import PriorParams
 
@@ -72,8 +72,9 @@ def default_moves(post: Posterior):
             Shift(post, 1.5),
             Mark(0.6, 0.2),
             CeilingMove(0.3),
+            CeilingJoint(0.3),
         ],
-        [0.25, 0.2, 0.2, 0.3, 0.05],
+        [0.25, 0.2, 0.2, 0.3, 0.05, 0.05],
     )
 
 
@@ -162,3 +163,32 @@ def ancestral_marks(combo, rng) -> list[list[np.ndarray]]:
                 row.append(MEAN0 + SD0 * rng.standard_normal(3))
         marks.append(row)
     return marks
+
+
+def tiny_posterior_with_data(strength: float = 12.0) -> Posterior:
+    """The tiny model with a Gaussian likelihood: noiseless data of one facet in wedge 1.
+
+    The time axis covers ranges 0.9-1.9 m (the grid's); the data are the forward model
+    of one facet at cell 4 of wedge 1 (albedo 1, height 1 m), and the weights are scaled
+    so that explaining it gains ``strength`` in log-likelihood over the empty room: a
+    posterior that differs clearly from the prior, and from its tempered versions.
+    """
+    base = tiny_posterior()
+    c = 299_792_458.0
+    T = 40
+    bw = 2 * 0.025 / c
+    d = base.data._replace(
+        y=np.zeros((L, T)),
+        inv_var=np.ones((L, T)),
+        lower=np.zeros((L, T), np.int64),
+        upper=np.zeros((L, T), np.int64),
+        first_bin_s=2 * 0.9 / c,
+        bin_width_s=bw,
+    )
+    post = Posterior(d, base.prior, ceiling_prior=CEILING_PRIOR, use_likelihood=True, capacity=4)
+    u = post.wedge_model(1, np.array([[4.0, 0.0, 0.0, 0.0]]), 3.0, 2.0)
+    y = np.zeros((L, T))
+    y[1] = u
+    w = np.full((L, T), 2.0 * strength / float(u @ u))
+    d = d._replace(y=y, inv_var=w)
+    return Posterior(d, base.prior, ceiling_prior=CEILING_PRIOR, use_likelihood=True, capacity=4)

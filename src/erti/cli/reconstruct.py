@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from erti.errors import ErtiError
@@ -40,6 +42,13 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--config", metavar="FILE", help="YAML/TOML file of settings (see docs/reconstruction.md)"
+    )
+    p.add_argument(
+        "--preset",
+        default="default",
+        metavar="NAME",
+        help="named settings to start from: default, fast (a config file and options apply "
+        "on top; see docs/inference.md)",
     )
     p.add_argument(
         "--spot-span-rad",
@@ -82,22 +91,57 @@ def _progress_bar(enabled: bool):
     return update, bar.close
 
 
+class _Terminated(Exception):
+    """SIGTERM arrived (raised by the handler, so that ``finally`` blocks run)."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise _Terminated
+
+
 def run(args: argparse.Namespace) -> int:
-    """Handle ``erti reconstruct``; returns the exit status."""
+    """Handle ``erti reconstruct``; returns the exit status.
+
+    SIGINT (KeyboardInterrupt, exit 130 in :func:`erti.cli.main`) and SIGTERM (exit 143)
+    stop the chain workers (:func:`erti.inference.levels.run_chains` terminates them)
+    and leave every output as it was: results are written only at the end, atomically.
+    """
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
+    try:
+        return _run(args)
+    except _Terminated:
+        print("erti: terminated", file=sys.stderr)
+        return 143
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
     from erti.inference.run import reconstruct
-    from erti.inference.settings import ReconstructionSettings, load_settings
+    from erti.inference.settings import (
+        ReconstructionSettings,
+        load_settings,
+        preset_settings,
+        records_per_chain,
+    )
     from erti.io.read import read_measurement
 
     if args.print_config:
         import yaml
 
-        print("# erti reconstruct settings (defaults); see docs/inference.md and")
+        print(f"# erti reconstruct settings (preset {args.preset}); see docs/inference.md and")
         print("# erti.inference.settings.ReconstructionSettings for what each one means")
-        print(yaml.safe_dump(ReconstructionSettings().to_dict(), sort_keys=False), end="")
+        print(yaml.safe_dump(preset_settings(args.preset).to_dict(), sort_keys=False), end="")
         return 0
     if args.input is None:
         raise ErtiError("reconstruct: give an INPUT measurement file (.mat or .h5)")
-    settings = load_settings(args.config) if args.config else ReconstructionSettings()
+    settings = (
+        load_settings(args.config, preset=args.preset)
+        if args.config
+        else preset_settings(args.preset)
+    )
     changes = {}
     if args.iterations is not None:
         changes["iterations"] = args.iterations
@@ -106,6 +150,12 @@ def run(args: argparse.Namespace) -> int:
     if changes:
         settings = ReconstructionSettings.from_mapping(
             {**settings.to_dict(), **changes}, source="command line"
+        )
+    if records_per_chain(settings) < 4:
+        raise ErtiError(
+            f"reconstruct: {records_per_chain(settings)} posterior samples per chain are too "
+            "few to estimate the effective sample size (need 4; raise iterations or lower "
+            "thin or burn_in_fraction)"
         )
     output = Path(args.output) if args.output else Path(Path(args.input).stem + ".erti.json")
     for path in (output, args.samples, args.report):

@@ -16,7 +16,12 @@ import numpy as np
 
 from erti.geometry import facet_endpoints
 from erti.inference.diagnostics import summarise_draws
-from erti.inference.levels import ChainOutput, PreparedLevels, build_posterior
+from erti.inference.levels import (
+    ChainOutput,
+    PreparedLevels,
+    build_posterior,
+    single_threaded_blas,
+)
 from erti.inference.posterior import Posterior
 from erti.inference.sampler import ChainResult
 from erti.inference.settings import ReconstructionSettings
@@ -85,6 +90,13 @@ def summarise_fine_level(
     prepared: PreparedLevels, outputs: list[ChainOutput], s: ReconstructionSettings
 ) -> FineLevelSummary:
     """MAP over chains, post-processed, and the per-facet statistics of the fine level."""
+    with single_threaded_blas():
+        return _summarise_fine_level(prepared, outputs, s)
+
+
+def _summarise_fine_level(
+    prepared: PreparedLevels, outputs: list[ChainOutput], s: ReconstructionSettings
+) -> FineLevelSummary:
     post = build_posterior(prepared.levels[-1][0], s)
     chains = [o.levels[-1] for o in outputs]
     best = max(chains, key=lambda c: c.map_log_posterior)

@@ -29,13 +29,14 @@ import numba
 import numpy as np
 from numba import literal_unroll
 
-from erti.inference.moves.base import CEILING, NOT_APPLICABLE, propose_kernel
+from erti.inference.moves.base import CEILING, GLOBAL, NOT_APPLICABLE, propose_kernel
 from erti.inference.posterior import wedge_loglik_compiled
-from erti.inference.prior import _local, ceiling_log_prior
+from erti.inference.prior import _full, _local, ceiling_log_prior
 
 __all__ = [
     "LoopWork",
     "accept_ceiling",
+    "accept_global",
     "accept_wedge",
     "make_loop_work",
     "run_segment",
@@ -113,6 +114,44 @@ def accept_ceiling(loglik, scalars, height_m, albedo, d_prior, ll_all, log_ratio
         scalars[1] = albedo
         for k in range(loglik.shape[0]):
             loglik[k] = ll_all[k]
+        scalars[3] += d_prior + d_lik
+        return True
+    return False
+
+
+@numba.njit(cache=True)
+def accept_global(
+    F,
+    n,
+    loglik,
+    scalars,
+    newF,
+    newn,
+    height_m,
+    albedo,
+    d_prior,
+    d_log_prior_facets,
+    ll_all,
+    log_ratio,
+    beta,
+    rng,
+):
+    """Accept or reject new facets of every wedge ``(newF, newn)`` and a new ceiling.
+
+    ``d_prior`` is the change of the whole log prior (facets and ceiling),
+    ``d_log_prior_facets`` its facet part, ``ll_all`` every wedge's new log-likelihood.
+    """
+    d_lik = 0.0
+    for k in range(loglik.shape[0]):
+        d_lik += ll_all[k] - loglik[k]
+    if math.log(rng.random() + 1e-300) < d_prior + beta * d_lik + log_ratio:
+        F[:] = newF
+        n[:] = newn
+        for k in range(loglik.shape[0]):
+            loglik[k] = ll_all[k]
+        scalars[0] = height_m
+        scalars[1] = albedo
+        scalars[2] += d_log_prior_facets
         scalars[3] += d_prior + d_lik
         return True
     return False
@@ -216,6 +255,35 @@ def _run_segment(
                 for kk in range(L):
                     w.ll_all[kk] = _loglik(F[kk], n[kk], kk, h, a, d, phi_max, use_lik, w)
                 if accept_ceiling(loglik, scalars, h, a, dp, w.ll_all, lr, beta, rng):
+                    accept[j, kind, 0] += 1
+        elif k == GLOBAL:
+            accept[j, kind, 1] += 1
+            h = out[0, 0]
+            a = out[0, 1]
+            newF, newn = scratch.tmpF, scratch.tmpn
+            dp_c = ceiling_log_prior(h, a, ceiling_prior) - ceiling_log_prior(
+                scalars[0], scalars[1], ceiling_prior
+            )
+            dp_f = _full(newF, newn, p, w.lo, w.hi, w.buf) - scalars[2]
+            if dp_c > -np.inf and dp_f > -np.inf:
+                for kk in range(L):
+                    w.ll_all[kk] = _loglik(newF[kk], newn[kk], kk, h, a, d, phi_max, use_lik, w)
+                if accept_global(
+                    F,
+                    n,
+                    loglik,
+                    scalars,
+                    newF,
+                    newn,
+                    h,
+                    a,
+                    dp_f + dp_c,
+                    dp_f,
+                    w.ll_all,
+                    lr,
+                    beta,
+                    rng,
+                ):
                     accept[j, kind, 0] += 1
         elif k != NOT_APPLICABLE:
             accept[j, kind, 1] += 1

@@ -22,11 +22,13 @@ import math
 import multiprocessing as mp
 import os
 import queue as queue_module
+import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from erti.errors import ErtiError
 from erti.inference.init import InitialGuess, prepare_level
@@ -36,6 +38,7 @@ from erti.inference.prior import CeilingPrior, PriorParams
 from erti.inference.sampler import ChainResult, run_chain
 from erti.inference.settings import MAX_CHAINS, ReconstructionSettings
 from erti.inference.state import State
+from erti.inference.tempering import geometric_ladder, run_tempered
 from erti.inference.transforms import o_from_orientation, orientation_from_o
 from erti.measurement import Measurement
 from erti.preprocess import detect_corrupted_first_wedge, difference, rebin_time
@@ -51,7 +54,19 @@ __all__ = [
     "prepare_levels",
     "run_chains",
     "run_levels",
+    "single_threaded_blas",
 ]
+
+
+def single_threaded_blas():
+    """Context manager: BLAS on one thread.
+
+    The level preparation multiplies many small matrices (templates x wedges); a
+    multi-threaded BLAS spends most of its time synchronising threads there: on
+    staircase_30s the preparation took 2.1 CPU-seconds with OpenBLAS's threads and
+    0.26 with one (``benchmarks/convergence.py``, docs/inference.md).
+    """
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 @dataclass(frozen=True)
@@ -70,6 +85,8 @@ class PreparedLevels:
         What was done and why (for the result's diagnostics).
     seconds : float
         Wall time of the preparation.
+    cpu_seconds : float
+        CPU time of the preparation (this process).
     """
 
     levels: tuple[tuple[LevelData, InitialGuess], ...]
@@ -77,6 +94,7 @@ class PreparedLevels:
     wedge_offset: int
     notes: tuple[str, ...]
     seconds: float
+    cpu_seconds: float = math.nan
 
 
 def prepare_levels(measurement: Measurement, s: ReconstructionSettings) -> PreparedLevels:
@@ -86,7 +104,12 @@ def prepare_levels(measurement: Measurement, s: ReconstructionSettings) -> Prepa
     the data scale; the fine level reuses them (its gain half the coarse one: a coarse
     difference spans two fine wedges).
     """
-    t0 = time.perf_counter()
+    with single_threaded_blas():
+        return _prepare_levels(measurement, s)
+
+
+def _prepare_levels(measurement: Measurement, s: ReconstructionSettings) -> PreparedLevels:
+    t0, c0 = time.perf_counter(), time.process_time()
     meas = measurement
     notes = []
     if s.drop_corrupted_first_wedge and meas.num_spots > 3:
@@ -106,7 +129,14 @@ def prepare_levels(measurement: Measurement, s: ReconstructionSettings) -> Prepa
         levels = (coarse, fine)
     else:
         levels = (prepare_level(meas, s),)
-    return PreparedLevels(levels, meas, offset, tuple(notes), time.perf_counter() - t0)
+    return PreparedLevels(
+        levels,
+        meas,
+        offset,
+        tuple(notes),
+        time.perf_counter() - t0,
+        time.process_time() - c0,
+    )
 
 
 def build_posterior(data: LevelData, s: ReconstructionSettings) -> Posterior:
@@ -222,11 +252,12 @@ class ChainJob:
 
 @dataclass(frozen=True)
 class ChainOutput:
-    """One chain's result at every level, with the wall time of each level (s)."""
+    """One chain's result at every level, with the wall and CPU time of each level (s)."""
 
     chain: int
     levels: tuple[ChainResult, ...]
     seconds: tuple[float, ...]
+    cpu_seconds: tuple[float, ...] = ()
 
 
 def run_levels(
@@ -241,7 +272,8 @@ def run_levels(
     Each level runs ``iterations * num_wedges`` moves, the first ``burn_in_fraction``
     of them burn-in, recording one sample every ``thin * num_wedges`` moves; the first
     level starts from :func:`initial_state`, each next one from the previous MAP
-    (:func:`carry_state`).
+    (:func:`carry_state`). With ``tempering_rungs > 1`` each level runs replica exchange
+    (:func:`erti.inference.tempering.run_tempered`) and keeps the cold replica.
 
     Parameters
     ----------
@@ -255,10 +287,10 @@ def run_levels(
     """
     s = job.settings
     rng = np.random.default_rng(seed)
-    results, seconds = [], []
+    results, seconds, cpu = [], [], []
     state, prev_post = None, None
     for data, guess in job.levels:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         post = build_posterior(data, s)
         moves, weights = build_moves(post, s)
         state = initial_state(post, guess) if state is None else carry_state(prev_post, state, post)
@@ -270,26 +302,51 @@ def run_levels(
                 progress(done - last[0])
                 last[0] = done
 
-        res = run_chain(
-            post,
-            state,
-            moves,
-            weights,
-            num_moves,
-            rng,
-            burn_in=int(s.burn_in_fraction * num_moves),
-            thin=s.thin * data.num_wedges,
-            progress=level_progress,
-        )
+        burn, thin = int(s.burn_in_fraction * num_moves), s.thin * data.num_wedges
+        if s.tempering_rungs > 1:
+            tempered = run_tempered(
+                post,
+                state,
+                moves,
+                weights,
+                num_moves,
+                rng,
+                betas=geometric_ladder(s.tempering_rungs, s.tempering_max_temperature),
+                swap_every=s.tempering_swap_every * data.num_wedges,
+                burn_in=burn,
+                thin=thin,
+                progress=level_progress,
+            )
+            res = tempered.chain
+            res.acceptance["swap"] = [int(v) for v in tempered.swaps.sum(axis=0)]
+        else:
+            res = run_chain(
+                post,
+                state,
+                moves,
+                weights,
+                num_moves,
+                rng,
+                burn_in=burn,
+                thin=thin,
+                progress=level_progress,
+            )
         level_progress(num_moves)
         results.append(res)
         seconds.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         state, prev_post = res.map_state, post
-    return ChainOutput(chain, tuple(results), tuple(seconds))
+    return ChainOutput(chain, tuple(results), tuple(seconds), tuple(cpu))
 
 
 def _worker(job: ChainJob, chains: Sequence[int], seeds, results, counter) -> None:
-    """Worker process: run ``chains`` (with their ``seeds``) and put each output."""
+    """Worker process: run ``chains`` (with their ``seeds``) and put each output.
+
+    SIGTERM ends the worker at once (the parent terminates workers on interruption) and
+    SIGINT is ignored (a Ctrl-C reaches the whole process group; the parent handles it).
+    """
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def progress(moves: int) -> None:
         with counter.get_lock():

@@ -365,6 +365,34 @@ class Posterior:
         )
         return d_prior, ll
 
+    def evaluate_global(
+        self, state: State, F: np.ndarray, n: np.ndarray, height_m: float, albedo: float
+    ) -> tuple[float, float, np.ndarray]:
+        """Changes of the log prior and every wedge's log-likelihood for new facets of
+        every wedge ``(F, n)`` and a new ceiling.
+
+        Returns
+        -------
+        d_log_prior : float
+            Change of the whole log prior (``-inf`` outside its support).
+        d_log_prior_facets : float
+            Its facet part.
+        loglik : ndarray of shape (L,)
+        """
+        d_ceiling = self.ceiling_log_prior(height_m, albedo) - self.ceiling_log_prior(
+            state.ceiling_height_m, state.ceiling_albedo
+        )
+        d_facets = full_log_prior(F, n, self.prior) - state.log_prior
+        if d_ceiling == -math.inf or d_facets == -math.inf:
+            return -math.inf, -math.inf, state.loglik
+        ll = np.array(
+            [
+                self.wedge_loglik(k, F[k, : n[k]], height_m, albedo)
+                for k in range(self.data.num_wedges)
+            ]
+        )
+        return d_facets + d_ceiling, d_facets, ll
+
     def make_state(
         self, F: np.ndarray, n: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
     ) -> State:

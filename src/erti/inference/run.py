@@ -62,7 +62,7 @@ def reconstruct(
     Reconstruction
         ``timing`` holds the wall-time split: ``initialisation_s``,
         ``sampling_s`` (the chains, in parallel), ``levels_s`` (per level, the slowest
-        chain), ``summary_s``.
+        chain), ``summary_s``, and the CPU seconds of each (``*_cpu_s``).
     """
     s = settings or ReconstructionSettings()
     t_start = time.perf_counter()
@@ -70,7 +70,7 @@ def reconstruct(
     job = ChainJob(s, prepared.levels)
     t_run = time.perf_counter()
     outputs = run_chains(job, seed, num_chains=s.chains, workers=workers, progress=progress)
-    t_summary = time.perf_counter()
+    t_summary, c_summary = time.perf_counter(), time.process_time()
     summary = summarise_fine_level(prepared, outputs, s)
     if samples_path is not None:
         from erti.inference.samples import write_samples
@@ -84,6 +84,13 @@ def reconstruct(
         "sampling_s": t_summary - t_run,
         "levels_s": [max(o.seconds[i] for o in outputs) for i in range(len(prepared.levels))],
         "summary_s": t_end - t_summary,
+        # CPU seconds: on an idle machine with a core per chain, the wall time is about
+        # initialisation + the slowest chain's levels + summary
+        "initialisation_cpu_s": prepared.cpu_seconds,
+        "levels_cpu_s": [
+            max(o.cpu_seconds[i] for o in outputs) for i in range(len(prepared.levels))
+        ],
+        "summary_cpu_s": time.process_time() - c_summary,
     }
     return assemble(
         measurement,

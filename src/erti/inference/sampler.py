@@ -34,6 +34,7 @@ import numpy as np
 
 from erti.inference.compiled import (
     accept_ceiling,
+    accept_global,
     accept_wedge,
     make_loop_work,
     run_segment,
@@ -43,6 +44,7 @@ from erti.inference.compiled import (
 )
 from erti.inference.moves.base import (
     CEILING,
+    GLOBAL,
     NOT_APPLICABLE,
     KernelContext,
     KernelMove,
@@ -232,7 +234,29 @@ class Walker:
             counts = self.other_acceptance.setdefault(prop.kind, [0, 0])
         counts[1] += 1
         view = self.state(copy=False)
-        if wedge == CEILING:
+        if wedge == GLOBAL:
+            h, a = ceiling
+            newF, newn = self.scratch.tmpF, self.scratch.tmpn
+            d_prior, d_facets, ll_all = self.post.evaluate_global(view, newF, newn, h, a)
+            if d_prior == -math.inf:
+                return
+            accepted = accept_global(
+                self.F,
+                self.n,
+                self.loglik,
+                self.scalars,
+                newF,
+                newn,
+                h,
+                a,
+                d_prior,
+                d_facets,
+                ll_all,
+                log_ratio,
+                self.beta,
+                rng,
+            )
+        elif wedge == CEILING:
             h, a = ceiling
             d_prior, ll_all = self.post.evaluate_ceiling(view, h, a)
             if d_prior == -math.inf:
@@ -263,6 +287,19 @@ class Walker:
             counts[0] += 1
 
     # --- records ----------------------------------------------------------------------
+    def track(self) -> None:
+        """Track the MAP with the current state (e.g. after a replica swap)."""
+        track_map(
+            self.F,
+            self.n,
+            self.loglik,
+            self.scalars,
+            self.map_F,
+            self.map_n,
+            self.map_loglik,
+            self.map_scalars,
+        )
+
     def record(self) -> None:
         """Append the current state to the traces and samples."""
         n = self.n

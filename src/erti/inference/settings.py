@@ -17,10 +17,19 @@ from typing import Any
 
 from erti.errors import ErtiError
 
-__all__ = ["MAX_CHAINS", "PRESETS", "ReconstructionSettings", "load_settings", "preset_settings"]
+__all__ = [
+    "MAX_CHAINS",
+    "MAX_RUNGS",
+    "PRESETS",
+    "ReconstructionSettings",
+    "load_settings",
+    "preset_settings",
+]
 
 #: Largest ``chains`` accepted.
 MAX_CHAINS = 64
+#: Largest ``tempering_rungs`` accepted.
+MAX_RUNGS = 16
 
 
 @dataclass(frozen=True)
@@ -40,10 +49,17 @@ class ReconstructionSettings:
         Resolution levels: 2 = coarse (adjacent spot pairs summed) then fine; 1 = fine only.
     move_weights : dict
         Relative frequency of each registered move (:data:`erti.inference.moves.MOVES`):
-        ``birth_death``, ``dilate_erode``, ``shift``, ``mark``, ``ceiling``; moves are
-        listed in this order.
+        ``birth_death``, ``dilate_erode``, ``shift``, ``mark``, ``ceiling``,
+        ``ceiling_joint``; moves are listed in this order.
     thin : int
         Keep one posterior sample every ``thin * num_wedges`` moves after burn-in.
+    tempering_rungs : int
+        Replicas per chain in replica exchange (:mod:`erti.inference.tempering`);
+        1 = no tempering. Each replica runs every move (cost ``rungs`` x).
+    tempering_max_temperature : float
+        Temperature of the hottest replica (geometric ladder from 1).
+    tempering_swap_every : int
+        Moves per wedge between swap rounds of adjacent replicas.
 
     Data and model
     --------------
@@ -139,9 +155,13 @@ class ReconstructionSettings:
             "shift": 0.25,
             "mark": 0.395,
             "ceiling": 0.005,
+            "ceiling_joint": 0.0,
         }
     )
     thin: int = 2
+    tempering_rungs: int = 1
+    tempering_max_temperature: float = 10.0
+    tempering_swap_every: int = 1
 
     time_rebin: int = 4
     range_step_m: float | None = None
@@ -175,7 +195,7 @@ class ReconstructionSettings:
     dilate_offset_m: float = 0.15
     mark_step_std: float = 0.15
     mark_flip_probability: float = 0.1
-    ceiling_step_std: float = 0.02
+    ceiling_step_std: float = 0.004
     candidate_floor: float = 0.05
 
     min_height_m: float = 0.1
@@ -206,6 +226,23 @@ class ReconstructionSettings:
         )
         need(self.levels in (1, 2), "levels", "1 or 2")
         need(isinstance(self.thin, int) and self.thin >= 1, "thin", "an integer >= 1")
+        need(
+            isinstance(self.tempering_rungs, int) and 1 <= self.tempering_rungs <= MAX_RUNGS,
+            "tempering_rungs",
+            f"an integer from 1 to {MAX_RUNGS}",
+        )
+        need(
+            isinstance(self.tempering_max_temperature, (int, float))
+            and math.isfinite(self.tempering_max_temperature)
+            and self.tempering_max_temperature >= 1,
+            "tempering_max_temperature",
+            "a number >= 1",
+        )
+        need(
+            isinstance(self.tempering_swap_every, int) and self.tempering_swap_every >= 1,
+            "tempering_swap_every",
+            "an integer >= 1",
+        )
         need(
             isinstance(self.time_rebin, int) and self.time_rebin >= 1,
             "time_rebin",
@@ -318,8 +355,10 @@ class ReconstructionSettings:
         return dataclasses.asdict(self)
 
 
-def load_settings(path: str | os.PathLike) -> ReconstructionSettings:
+def load_settings(path: str | os.PathLike, *, preset: str = "default") -> ReconstructionSettings:
     """Read settings from a YAML (``.yaml``/``.yml``) or TOML (``.toml``) file.
+
+    The file's keys change the settings of ``preset`` (:data:`PRESETS`).
 
     Raises
     ------
@@ -345,20 +384,26 @@ def load_settings(path: str | os.PathLike) -> ReconstructionSettings:
             raise ErtiError(f"{path}: malformed YAML ({first})") from None
     else:
         raise ErtiError(f"{path}: config must be .yaml, .yml, .json or .toml")
-    return ReconstructionSettings.from_mapping(d, source=str(path))
+    if d is not None and not isinstance(d, dict):
+        raise ErtiError(f"{path}: settings must be a mapping of key: value")
+    return preset_settings(preset, d, source=str(path))
 
 
 #: Named settings (``erti reconstruct --preset NAME``): changes from the defaults.
-#: ``default`` is the defaults; ``fast`` trades sampling for speed (one resolution
-#: level, a shorter run), measured in docs/inference.md.
+#: ``default`` is the defaults; ``fast`` runs 500 instead of 3000 moves per wedge per
+#: level (both levels kept); their speed and quality are measured in docs/inference.md.
 PRESETS: dict[str, dict[str, Any]] = {
     "default": {},
-    "fast": {"levels": 1, "iterations": 600, "chains": 2},
+    "fast": {"iterations": 500},
 }
 
 
-def preset_settings(name: str, changes: dict[str, Any] | None = None) -> ReconstructionSettings:
+def preset_settings(
+    name: str, changes: dict[str, Any] | None = None, *, source: str | None = None
+) -> ReconstructionSettings:
     """The settings of preset ``name`` (:data:`PRESETS`), with ``changes`` on top.
+
+    ``source`` names the changes' origin in error messages.
 
     Raises
     ------
@@ -367,5 +412,15 @@ def preset_settings(name: str, changes: dict[str, Any] | None = None) -> Reconst
     """
     if name not in PRESETS:
         raise ErtiError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
-    merged = {**PRESETS[name], **(changes or {})}
-    return ReconstructionSettings.from_mapping(merged, source=f"preset {name}")
+    changes = dict(changes or {})
+    merged = {**PRESETS[name], **changes}
+    if "move_weights" in PRESETS[name] and isinstance(changes.get("move_weights"), dict):
+        merged["move_weights"] = {**PRESETS[name]["move_weights"], **changes["move_weights"]}
+    return ReconstructionSettings.from_mapping(merged, source=source or f"preset {name}")
+
+
+def records_per_chain(s: ReconstructionSettings) -> int:
+    """Posterior samples each chain records at the last level (independent of the number
+    of wedges): ``floor((iterations - burn-in) / thin)``, per wedge of moves."""
+    burn = math.floor(s.burn_in_fraction * s.iterations)
+    return max(s.iterations - burn, 0) // s.thin

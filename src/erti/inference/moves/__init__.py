@@ -7,6 +7,7 @@ The sampler lists them in the order of the settings' ``move_weights``.
 from erti.inference.moves.base import MOVES, KernelMove, Move, Proposal
 from erti.inference.moves.birth_death import BirthDeath
 from erti.inference.moves.ceiling import CeilingMove
+from erti.inference.moves.ceiling_joint import CeilingJoint
 from erti.inference.moves.dilate_erode import DilateErode
 from erti.inference.moves.mark import Mark
 from erti.inference.moves.shift import Shift
@@ -14,6 +15,7 @@ from erti.inference.moves.shift import Shift
 __all__ = [
     "MOVES",
     "BirthDeath",
+    "CeilingJoint",
     "CeilingMove",
     "DilateErode",
     "KernelMove",

@@ -23,7 +23,9 @@ The kernel signature::
 ``scalars`` = ``[ceiling_height_m, ceiling_albedo, log_prior, log_posterior]``, ``ctx``
 a :class:`KernelContext`, ``scratch`` a :class:`Scratch`. It returns the wedge whose
 facets change (new rows in ``scratch.out[:m]``), or :data:`CEILING` with the new
-``(height_m, albedo)`` in ``scratch.out[0, :2]``, or :data:`NOT_APPLICABLE`; the log
+``(height_m, albedo)`` in ``scratch.out[0, :2]``, or :data:`GLOBAL` (every wedge's
+facets in ``scratch.tmpF``/``tmpn`` and the ceiling in ``scratch.out[0, :2]``), or
+:data:`NOT_APPLICABLE`; the log
 proposal ratio including the Jacobian; and the index of the proposal's kind in
 ``kinds``. Kernels must not modify ``F``, ``n`` or ``scalars``.
 """
@@ -44,6 +46,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CEILING",
+    "GLOBAL",
     "MOVES",
     "NOT_APPLICABLE",
     "KernelContext",
@@ -59,6 +62,9 @@ __all__ = [
 CEILING = -1
 #: Kernel return value ``wedge``: the move does not apply (a rejected proposal).
 NOT_APPLICABLE = -2
+#: Kernel return value ``wedge``: every wedge and the ceiling change (new facets in
+#: ``scratch.tmpF``/``scratch.tmpn``, new ceiling in ``scratch.out[0, :2]``).
+GLOBAL = -3
 
 
 class Proposal(NamedTuple):
@@ -208,6 +214,8 @@ class KernelMove(Move):
         if k == CEILING:
             h, a = float(scratch.out[0, 0]), float(scratch.out[0, 1])
             return Proposal(-1, None, (h, a), float(log_ratio), self.kinds[kind])
+        if k == GLOBAL:
+            raise NotImplementedError("a global proposal has no Proposal form; use run_chain")
         return Proposal(int(k), scratch.out[:m].copy(), None, float(log_ratio), self.kinds[kind])
 
 
