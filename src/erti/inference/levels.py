@@ -129,6 +129,7 @@ def _prepare_levels(measurement: Measurement, s: ReconstructionSettings) -> Prep
         levels = (coarse, fine)
     else:
         levels = (prepare_level(meas, s),)
+    levels = tuple((_writable(data), guess) for data, guess in levels)
     return PreparedLevels(
         levels,
         meas,
@@ -137,6 +138,20 @@ def _prepare_levels(measurement: Measurement, s: ReconstructionSettings) -> Prep
         time.perf_counter() - t0,
         time.process_time() - c0,
     )
+
+
+def _writable(data: LevelData) -> LevelData:
+    """``data`` with read-only arrays copied (e.g. from a measurement with spots left out).
+
+    numba types read-only arrays differently, so they would compile (and cache) a second
+    version of the whole sampler loop.
+    """
+    changes = {
+        f: np.array(v)
+        for f, v in zip(data._fields, data, strict=True)
+        if isinstance(v, np.ndarray) and not v.flags.writeable
+    }
+    return data._replace(**changes) if changes else data
 
 
 def build_posterior(data: LevelData, s: ReconstructionSettings) -> Posterior:
