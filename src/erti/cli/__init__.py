@@ -14,9 +14,10 @@ import sys
 from erti import __version__
 from erti.errors import ErtiError
 
-from . import demo, export, info, plot, reconstruct, report, simulate
+from . import data, demo, export, info, plot, reconstruct, report, simulate
 
 _COMMANDS = (info, simulate, reconstruct, plot, report, export, demo)
+_COMMANDS += (data,)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -53,7 +53,9 @@ def read_measurement(path: str | os.PathLike, *, spot_span_rad: float | None = N
 
     Parameters
     ----------
-    path : path-like
+    path : path-like or str
+        A file, or a dataset name such as ``"erti2020:staircase_30s"``
+        (:func:`erti.datasets.resolve`: a checked local copy, else downloaded).
     spot_span_rad : float, optional
         Angular span (rad) of the spot arc for ``.mat`` files that store no spot
         angles (default ``0.95 pi``). Giving it for a file that stores its angles (HDF5,
@@ -68,6 +70,10 @@ def read_measurement(path: str | os.PathLike, *, spot_span_rad: float | None = N
     ErtiError
         One line naming the file and the problem.
     """
+    from erti import datasets
+
+    if datasets.is_dataset_name(path):
+        path = datasets.resolve(path)
     if detect_format(path) == "hdf5":
         if spot_span_rad is not None:
             raise ErtiError(
