@@ -14,10 +14,10 @@ import sys
 from erti import __version__
 from erti.errors import ErtiError
 
-from . import data, demo, export, info, plot, reconstruct, report, simulate
+from . import batch, data, demo, export, info, plot, reconstruct, report, simulate
 
 _COMMANDS = (info, simulate, reconstruct, plot, report, export, demo)
-_COMMANDS += (data,)
+_COMMANDS += (batch, data)
 
 
 def build_parser() -> argparse.ArgumentParser:
