@@ -25,7 +25,10 @@ import importlib.util
 import json
 import logging
 import os
+import signal
 import sys
+import threading
+import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -315,19 +318,27 @@ def run_batch(
                 desc="batch", file=sys.stderr, dynamic_ncols=True,
             )  # fmt: skip
 
-        from distributed import as_completed
-
-        for fut in as_completed(list(futures)):
-            i = futures.pop(fut)
-            try:
-                outcome: RunOutcome = fut.result()
-            except Exception as exc:  # the worker died, the task was lost, ...
-                outcome = RunOutcome(None, one_line_error(exc), float("nan"), "", float("nan"))
-            records[i] = _record(runs[i], inputs[runs[i].input][1], outcome, out)
-            ran += 1
-            table()
-            if bar is not None:
-                bar.update(1)
+        with _sigint_as_flag() as interrupted:
+            while futures:
+                finished = [f for f in futures if f.done()]
+                if interrupted():
+                    raise KeyboardInterrupt
+                if not finished:
+                    time.sleep(0.1)
+                    continue
+                for fut in finished:
+                    i = futures.pop(fut)
+                    try:
+                        outcome: RunOutcome = fut.result()
+                    except Exception as exc:  # the worker died, the task was lost, ...
+                        outcome = RunOutcome(
+                            None, one_line_error(exc), float("nan"), "", float("nan")
+                        )
+                    records[i] = _record(runs[i], inputs[runs[i].input][1], outcome, out)
+                    ran += 1
+                    table()
+                    if bar is not None:
+                        bar.update(1)
     except KeyboardInterrupt:
         say(f"interrupted: stopping the cluster; {ran} run(s) finished in this batch are kept")
         for fut in futures:
@@ -345,6 +356,21 @@ def run_batch(
             table()
     parquet, csv_path = table()
     return _summarise(records, out, parquet, csv_path, ran, resumed, address, dashboard)
+
+
+@contextlib.contextmanager
+def _sigint_as_flag():
+    """Within the block Ctrl-C (SIGINT) only sets a flag, polled by the caller between
+    results, so that it never lands inside Dask's own callbacks; yields the poll."""
+    hit = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield hit.is_set
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: hit.set())
+    try:
+        yield hit.is_set
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _record(spec: RunSpec, sha256: str, outcome: RunOutcome, out: Path) -> RunRecord:
