@@ -14,10 +14,10 @@ import sys
 from erti import __version__
 from erti.errors import ErtiError
 
-from . import batch, data, demo, export, info, plot, reconstruct, report, simulate
+from . import batch, convert, data, demo, export, info, plot, reconstruct, report, simulate
 
 _COMMANDS = (info, simulate, reconstruct, plot, report, export, demo)
-_COMMANDS += (batch, data)
+_COMMANDS += (batch, convert, data)
 
 
 def build_parser() -> argparse.ArgumentParser:
