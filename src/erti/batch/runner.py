@@ -119,10 +119,15 @@ def _start_cluster(scheduler: str | None, n_workers: int, timeout_s: float, log)
         scheduler = "tcp://" + scheduler
     try:
         client = Client(scheduler, timeout=f"{timeout_s}s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        reason = one_line_error(exc) if isinstance(exc, ValueError) else "no answer"
+    except ValueError as exc:
+        raise ErtiError(f"invalid Dask scheduler address {scheduler} ({exc})") from None
+    except (OSError, TimeoutError):
         raise ErtiError(
-            f"cannot reach the Dask scheduler at {scheduler} within {timeout_s:g} s ({reason})"
+            f"cannot reach the Dask scheduler at {scheduler} within {timeout_s:g} s"
+        ) from None
+    except Exception as exc:  # something answered, but not a Dask scheduler
+        raise ErtiError(
+            f"cannot talk to a Dask scheduler at {scheduler} ({one_line_error(exc)})"
         ) from None
     return client, None
 
