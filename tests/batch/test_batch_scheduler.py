@@ -8,6 +8,7 @@ must stop cleanly keeping its finished runs and their table.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -35,12 +36,12 @@ def _wait_for(predicate, timeout_s: float, what: str) -> None:
         time.sleep(0.2)
 
 
-@pytest.fixture(scope="module")
-def cluster(tmp_path_factory):
-    """(scheduler address, worker processes): a scheduler and two workers, 1 thread each."""
-    folder = tmp_path_factory.mktemp("cluster")
+@contextlib.contextmanager
+def _cluster(folder: Path, num_workers: int, daemon: bool):
+    """Yield the address of a scheduler with ``num_workers`` workers (1 thread each),
+    every one its own process; daemonic workers unless ``daemon`` is False."""
     info = folder / "scheduler.json"
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": str(daemon)}
     dask = [sys.executable, "-m", "dask"]
     logs = open(folder / "cluster.log", "w")  # noqa: SIM115 - closed at teardown
     procs = [
@@ -53,7 +54,7 @@ def cluster(tmp_path_factory):
     try:
         _wait_for(info.exists, 60, "the scheduler file")
         address = json.loads(info.read_text())["address"]
-        for i in range(2):
+        for i in range(num_workers):
             procs.append(
                 subprocess.Popen(
                     [*dask, "worker", address, "--nthreads", "1", "--nworkers", "1",
@@ -63,9 +64,12 @@ def cluster(tmp_path_factory):
             )  # fmt: skip
         wait = (
             "import sys; from distributed import Client; "
-            "c = Client(sys.argv[1], timeout='30s'); c.wait_for_workers(2, timeout=90); c.close()"
+            "c = Client(sys.argv[1], timeout='30s'); "
+            "c.wait_for_workers(int(sys.argv[2]), timeout=90); c.close()"
         )
-        subprocess.run([sys.executable, "-c", wait, address], check=True, timeout=120)
+        subprocess.run(
+            [sys.executable, "-c", wait, address, str(num_workers)], check=True, timeout=120
+        )
         yield address
     finally:
         for p in reversed(procs):
@@ -76,6 +80,13 @@ def cluster(tmp_path_factory):
             except subprocess.TimeoutExpired:
                 p.kill()
         logs.close()
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A scheduler and two non-daemonic workers, as docs/batch.md says to start them."""
+    with _cluster(tmp_path_factory.mktemp("cluster"), 2, daemon=False) as address:
+        yield address
 
 
 def _rows(path: Path):
@@ -133,3 +144,17 @@ def test_ctrl_c_stops_cleanly_and_keeps_finished_runs(cluster, inputs, tmp_path)
     assert sorted(Path(r["output"]).name for r in rows) == runs  # no half-written file
     for name in runs:
         load_reconstruction(out / "runs" / name)
+
+
+def test_daemonic_workers_are_refused_in_one_line(inputs, tmp_path):
+    manifest = write_manifest(tmp_path, f"inputs: ['{inputs}/box_a.h5']\n")
+    with _cluster(tmp_path, 1, daemon=True) as address:
+        done = subprocess.run(
+            [*ERTI, "batch", str(manifest), "-o", str(tmp_path / "out"), "--scheduler", address],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert done.returncode == 2
+        assert done.stderr.startswith("erti: error: Dask worker ")
+        assert "DASK_DISTRIBUTED__WORKER__DAEMON=False" in done.stderr
+        assert done.stderr.count("\n") == 1
+        assert not (tmp_path / "out" / "summary.csv").exists()

@@ -287,14 +287,14 @@ def run_batch(
     ran = 0
     try:
         address = client.scheduler.address
+        if cluster is None:
+            _check_workers(client, address, max_chains > 1, worker_wait_s)
         dashboard = None
         if importlib.util.find_spec("bokeh") is not None:
             dashboard = client.dashboard_link
             say(f"dask dashboard: {dashboard}")
         else:
             say("dask dashboard: not served (pip install bokeh to get one)")
-        if cluster is None:
-            _check_workers(client, address, max_chains > 1, worker_wait_s)
         n = len(client.scheduler_info().get("workers", {}))
         say(f"dask scheduler {address}: {n} worker(s); {len(pending)} run(s) to do")
 
