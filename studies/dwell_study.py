@@ -8,8 +8,8 @@ missing) and measures, per scene and dwell:
 * **agreement with the scene's 60 s map**: the fraction of wedges whose nearest facet
   lies within 3 cm of the 60 s map's nearest facet in the same wedge (or where neither
   map has a facet). Each seed ``s`` is compared with the 60 s map of seed ``(s + 1) mod
-  4``, so the 60 s row is the seed-to-seed repeatability at equal dwell, the best any
-  dwell can reach, and no map is compared with itself;
+  4`` (the next seed that has one), so the 60 s row is the seed-to-seed repeatability
+  at equal dwell, the best any dwell can reach, and no map is compared with itself;
 * the **ceiling** height: mean over seeds, the spread between seeds and the mean
   posterior std;
 * the **goodness of fit**: the reduced chi^2 of :func:`erti.batch.reduced_chi2`;
@@ -31,6 +31,7 @@ about 10 minutes on 2 quiet cores). Writes the table into ``docs/dwell.md`` (bet
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import statistics
@@ -82,6 +83,16 @@ def agreement(a: Reconstruction, b: Reconstruction, tol_m: float = AGREE_M) -> f
     return hits / len(common)
 
 
+def _reference(results, scene: str, seed: int) -> Reconstruction | None:
+    """The scene's 60 s map of the next seed after ``seed`` (cyclically) that has one."""
+    i = SEEDS.index(seed)
+    for step in range(1, len(SEEDS)):
+        ref = results.get((scene, 60, SEEDS[(i + step) % len(SEEDS)]))
+        if ref is not None:
+            return ref
+    return None
+
+
 def _mean_sd(values) -> tuple[float, float]:
     v = [x for x in values if x == x]
     if not v:
@@ -125,7 +136,7 @@ def analyse(batch_dir: Path, truth, scenes=SCENES) -> dict:
                 if res is None:
                     failed += 1
                     continue
-                ref = results.get((scene, 60, SEEDS[(SEEDS.index(s) + 1) % len(SEEDS)]))
+                ref = _reference(results, scene, s)
                 agree.append(agreement(res, ref) if ref is not None else math.nan)
                 row = rows[(scene, dwell, s)]
                 ceil.append(row.ceiling_height_m)
@@ -275,12 +286,16 @@ def main() -> None:
     if args.smoke:
         args.out = args.out.with_name(args.out.name + "-smoke")
     if not args.analyse_only:
-        result = run_batch(
-            manifest, args.out, scheduler=args.scheduler, n_workers=args.workers,
-            progress=True, log=print,
-        )  # fmt: skip
-        print(f"batch: {result.num_ran} run now, {result.num_resumed} kept, "
-              f"{result.num_failed} failed")  # fmt: skip
+        # seeds 0-1 of every file first, then 2-3: a batch stopped half way still covers
+        # every scene and dwell (run_batch resumes what the first pass did)
+        for seeds in (SEEDS[:2], SEEDS):
+            part = dataclasses.replace(manifest, seeds=tuple(seeds))
+            result = run_batch(
+                part, args.out, scheduler=args.scheduler, n_workers=args.workers,
+                progress=True, log=print,
+            )  # fmt: skip
+            print(f"batch (seeds {list(seeds)}): {result.num_ran} run now, "
+                  f"{result.num_resumed} kept, {result.num_failed} failed")  # fmt: skip
     truth_path = args.data / "truth" / "staircase.yaml"
     truth = load_scene_file(truth_path)[0] if truth_path.is_file() else None
     table = analyse(args.out, truth, scenes)
