@@ -278,9 +278,9 @@ def run_batch(
 
     # --- the cluster -----------------------------------------------------------------
     max_chains = max(runs[i].settings.chains for i in pending)
+    if n_workers is not None and n_workers < 1:
+        raise ErtiError(f"n_workers must be >= 1, got {n_workers}")
     workers = n_workers or max(1, (os.cpu_count() or 1) // max_chains)
-    if workers < 1:
-        raise ErtiError(f"n_workers must be >= 1, got {workers}")
     client, cluster = _start_cluster(scheduler, workers, connect_timeout_s, say)
     bar = None
     futures = {}
