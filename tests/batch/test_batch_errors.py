@@ -121,3 +121,10 @@ def test_two_inputs_with_one_name_are_refused(inputs, tmp_path):
     m = Manifest.from_mapping({"inputs": [str(inputs / "box_a.h5"), str(other / "box_a.h5")]})
     with pytest.raises(ErtiError, match="same name"):
         plan_runs(m)
+
+
+def test_dataset_names_and_patterns_expand():
+    m = Manifest.from_mapping({"inputs": ["erti2020:*_60s", "erti2020:staircase_60s"]})
+    scenes = ("big_empty_room", "board", "empty_room", "mannequin", "mannequins", "staircase")
+    assert m.inputs == tuple(f"erti2020:{s}_60s" for s in scenes)  # sorted, no duplicate
+    assert [r.output_name for r in plan_runs(m)][-1] == "staircase_60s.s0.json"
