@@ -180,7 +180,7 @@ def markdown(table) -> list[str]:
         "",
         "Staircase against the development truth (mean ± sd over the 4 seeds; step heights "
         "are the median low-facet height on the wedges whose bisector first meets each "
-        "step's front in the truth):",
+        "step's front in the truth; in brackets: seeds whose map has a low facet there):",
         "",
         "| dwell (s) | step 30 cm | step 60 cm | step 90 cm | nearest surface within 10 cm |",
         "|---|---|---|---|---|",
@@ -189,9 +189,12 @@ def markdown(table) -> list[str]:
         m = table[("staircase", dwell)]
         cells = []
         for i in range(len(TRUE_STEPS_M)):
-            h = [s[i] for s in m["steps"] if i < len(s)]
+            h = [s[i] for s in m["steps"] if i < len(s) and s[i] == s[i]]
             mu, sd = _mean_sd(h)
-            cells.append(f"{100 * mu:.1f} ± {100 * sd:.1f} cm")
+            n = len(m["steps"])
+            cells.append(
+                f"{100 * mu:.1f} ± {100 * sd:.1f} cm ({len(h)}/{n})" if h else f"none (0/{n})"
+            )
         rec = m["recovered"]
         L.append(f"| {dwell} | {' | '.join(cells)} | {rec[0]:.0%} ± {rec[1]:.0%} |")
     return L
