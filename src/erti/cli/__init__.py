@@ -17,9 +17,21 @@ import sys
 from erti._version import __version__
 from erti.errors import ErtiError
 
-from . import demo, export, info, live, plot, reconstruct, report, simulate
+from . import (
+    batch,
+    convert,
+    data,
+    demo,
+    export,
+    info,
+    live,
+    plot,
+    reconstruct,
+    report,
+    simulate,
+)
 
-_COMMANDS = (info, simulate, reconstruct, plot, report, export, demo, live)
+_COMMANDS = (info, simulate, reconstruct, plot, report, export, demo, live, batch, convert, data)
 
 
 class _Parser(argparse.ArgumentParser):
