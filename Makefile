@@ -5,12 +5,12 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format clean browser
+.PHONY: demo test lint format clean browser llvm
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,render]'
 	@touch $(STAMP)
 
 demo: $(STAMP)
@@ -22,7 +22,13 @@ browser:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
 	  || echo "warning: could not install chromium"; }
 
-test: $(STAMP) browser
+# libLLVM >= 19 for Mitsuba's CPU variant (erti[render]; Debian's package).
+llvm:
+	@ls /usr/lib/*/libLLVM.so.19* >/dev/null 2>&1 || { \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19 >/dev/null) \
+	  || echo "warning: could not install libllvm19"; }
+
+test: $(STAMP) browser llvm
 	$(BIN)/ruff check src tests benchmarks studies
 	$(BIN)/ruff format --check src tests benchmarks studies
 	$(BIN)/python -m pytest

@@ -23,6 +23,13 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", metavar="OUT.h5", help="measurement file to write")
     p.add_argument("--seed", type=int, default=None, help="random seed of the photon noise")
     p.add_argument("--list", action="store_true", help="list the built-in scenes and exit")
+    p.add_argument(
+        "--renderer",
+        choices=("builtin", "mitransient"),
+        default="builtin",
+        help="hidden-light renderer: erti's single-bounce one (default) or Mitsuba 3 + "
+        "mitransient with interreflections (needs erti[render]; docs/multibounce.md)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -45,7 +52,12 @@ def run(args: argparse.Namespace) -> int:
     from erti.preprocess import difference, wedge_snr
 
     scene, acquisition = load_scene(args.scene)
-    meas = simulate(scene, acquisition, rng=args.seed)
+    if args.renderer == "mitransient":
+        from erti.render_mitransient import simulate_mitransient
+
+        meas = simulate_mitransient(scene, acquisition, rng=args.seed)
+    else:
+        meas = simulate(scene, acquisition, rng=args.seed)
     write_measurement(meas, args.output)
     totals = meas.counts.sum(axis=1)
     snr = wedge_snr(difference(meas))
