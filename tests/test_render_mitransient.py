@@ -130,6 +130,96 @@ def test_more_bounces_add_light_only_after_the_first_return(mitransient):
     assert abs(one[1:].sum() / ref[1:].sum() - 1.0) < 0.01
 
 
+def _wall_patches(wall: Wall, size_m: float):
+    """Midpoints (n, 3), unit normal (3,) and patch area (m^2) of a wall's grid."""
+    p0, p1 = np.asarray(wall.p0, float), np.asarray(wall.p1, float)
+    length = float(np.hypot(*(p1 - p0)))
+    ns, nz = math.ceil(length / size_m), math.ceil(wall.height_m / size_m)
+    s, z = np.meshgrid((np.arange(ns) + 0.5) / ns, (np.arange(nz) + 0.5) / nz, indexing="ij")
+    pts = np.column_stack([p0 + s.ravel()[:, None] * (p1 - p0), wall.height_m * z.ravel()])
+    t = (p1 - p0) / length
+    return pts, np.array([-t[1], t[0], 0.0]), (length / ns) * (wall.height_m / nz)
+
+
+def two_bounce_quadrature(walls, spot, detector, bin_s: float, num_bins: int, size_m=0.08):
+    """Light of the paths spot -> wall A -> wall B -> detector, by a double patch sum.
+
+    Radiometry written out independently of the renderer: a Lambertian emitter of unit
+    radiance x area on the floor at ``spot`` (cosine z/d), two Lambertian reflections
+    (reflectance/pi each, cosines in and out on the same face of a two-sided wall) and
+    the irradiance at ``detector`` (cosine z/d); times pi, like the renderers' transients.
+    No occluders between the walls (the caller's geometry guarantees it).
+    """
+    out = np.zeros(num_bins)
+    patches = [(*_wall_patches(w, size_m), w.albedo) for w in walls]
+    for ia, (a, na, da, ra) in enumerate(patches):
+        for ib, (b, nb, db, rb) in enumerate(patches):
+            if ia == ib:
+                continue  # a flat wall does not light itself
+            v_sa = spot - a
+            d_sa = np.linalg.norm(v_sa, axis=1)
+            in_a = v_sa @ na / d_sa
+            v_ab = b[None, :, :] - a[:, None, :]
+            d_ab = np.linalg.norm(v_ab, axis=2)
+            out_a, in_b = (v_ab @ na) / d_ab, -(v_ab @ nb) / d_ab
+            v_bd = detector - b
+            d_bd = np.linalg.norm(v_bd, axis=1)
+            out_b = v_bd @ nb / d_bd
+            same_face = (np.sign(in_a)[:, None] == np.sign(out_a)) & (
+                np.sign(in_b) == np.sign(out_b)[None, :]
+            )
+            w = (
+                (a[:, 2] / d_sa * np.abs(in_a) / d_sa**2)[:, None]
+                * (ra / np.pi)
+                * np.abs(out_a * in_b)
+                / d_ab**2
+                * (rb / np.pi)
+                * (np.abs(out_b) * b[:, 2] / d_bd / d_bd**2)[None, :]
+                * (da * db)
+                * same_face
+            )
+            path = d_sa[:, None] + d_ab + d_bd[None, :]
+            idx = np.floor(path / (SPEED_OF_LIGHT_M_PER_S * bin_s)).astype(np.int64)
+            keep = idx < num_bins
+            out += np.bincount(idx[keep], weights=w[keep], minlength=num_bins)
+    return np.pi * out
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_second_bounce_agrees_with_a_double_patch_sum(mitransient):
+    """Two walls, black floor and occluder: render(2) - render(1) is the A <-> B light.
+
+    Reference: :func:`two_bounce_quadrature` (8 cm patches; 4 cm changes its total by
+    0.09 %). Asserted: total within 3 %, relative L1 of the shape (after matching the
+    total) below 8 % (measured at 2^22 paths: total ratio 1.007, L1 0.026).
+    """
+    walls = (Wall((-1.0, 2.0), (1.0, 2.0), 2.0), Wall((-1.5, 0.5), (-1.5, 2.5), 2.0))
+    r = NEAR["spot_radius_m"]
+    spot = np.array([-r, 0.0, 1e-4])  # phi = -pi: the spot sees the whole hidden half-space
+    detector = np.array([*NEAR["detector_xy_m"], 1e-4])
+    num_bins = 200
+    ref = two_bounce_quadrature(walls, spot, detector, BIN_S, num_bins)
+    common = dict(samples_per_spot=2**21, floor_albedo=0.0, occluder_albedo=0.0, **NEAR)
+    one, two = (
+        mitransient.render_spot_histograms_mitransient(
+            Scene(walls=walls),
+            np.array([-np.pi]),
+            0.0,
+            BIN_S,
+            num_bins,
+            settings=mitransient.MitransientSettings(max_bounces=b, **common),
+            rng=1,
+        )[0]
+        for b in (1, 2)
+    )
+    extra = two - one
+    ratio = extra.sum() / ref.sum()
+    l1 = np.abs(extra / ratio - ref).sum() / ref.sum()
+    assert abs(ratio - 1.0) < 0.03, ratio
+    assert l1 < 0.08, l1
+
+
 @pytest.mark.render
 def test_simulate_gives_the_builtin_measurement_layout(mitransient):
     """Same time axis, dwell, IRF and spot angles as erti.simulate; seeded; spot 0 flat."""
