@@ -7,12 +7,13 @@ light of bounce order ``n``), and measures on the differenced wedge transients, 
 over the wedges (the hidden light of the last spot):
 
 * ``late``: the fraction of the gate's counts beyond 4.6 m of range;
-* ``plateau``: the fractions in 3.84-4.2 m (the data's ceiling plateau) and 4.2-4.6 m;
+* ``plateau``: the fractions in 3.84-4.2 m (the data's ceiling plateau) and 4.2-4.6 m,
+  and the ratio of their mean levels per bin (1: flat; a bare ceiling falls steeply);
 * ``early``: the mean level per bin from the gate's opening (0.65 m) to 5 cm before the
   scene's first single-bounce return, over the mean level per bin in the gate: where the
   data's pedestal is the only light (the data: ~0.25, i.e. a pedestal holding ~25 % of a
   wedge's counts);
-* the same for every wedge (min-max over wedges).
+* the late fraction of every wedge (quartiles over the lit wedges).
 
 Every surface is white in the render (reflectance 1). Bounce order ``n`` carries ``n``
 reflectances, so for rooms of one reflectance ``rho`` the order-``n`` light scales as
@@ -115,9 +116,10 @@ class Figures:
     late: float
     plateau: float
     shoulder: float
+    shoulder_level: float
     early: float
-    late_wedge_min: float
-    late_wedge_max: float
+    late_wedge_q1: float
+    late_wedge_q3: float
 
 
 def fractions(wedges: np.ndarray, range_m: np.ndarray, early_hi_m: float) -> Figures:
@@ -138,10 +140,14 @@ def fractions(wedges: np.ndarray, range_m: np.ndarray, early_hi_m: float) -> Fig
         late=share(LATE_M, np.inf),
         plateau=share(PLATEAU_M[0], PLATEAU_M[1]),
         shoulder=share(PLATEAU_M[1], PLATEAU_M[2]),
+        shoulder_level=share(PLATEAU_M[1], PLATEAU_M[2])
+        / share(PLATEAU_M[0], PLATEAU_M[1])
+        * (PLATEAU_M[1] - PLATEAU_M[0])
+        / (PLATEAU_M[2] - PLATEAU_M[1]),
         early=share(GATE_M[0], early_hi_m)
         / (np.mean((range_m >= GATE_M[0]) & (range_m < early_hi_m)) / np.mean(gate)),
-        late_wedge_min=float(per[lit].min()),
-        late_wedge_max=float(per[lit].max()),
+        late_wedge_q1=float(np.percentile(per[lit], 25)),
+        late_wedge_q3=float(np.percentile(per[lit], 75)),
     )
 
 
@@ -173,43 +179,39 @@ def unpedestal(wedges: np.ndarray, range_m: np.ndarray) -> np.ndarray:
 
 def row(label: str, f: Figures) -> str:
     return (
-        f"| {label} | {100 * f.late:.1f} % ({100 * f.late_wedge_min:.0f}-"
-        f"{100 * f.late_wedge_max:.0f} %) | {100 * f.plateau:.1f} % | {100 * f.shoulder:.1f} % "
-        f"| {f.early:.4f} |"
+        f"| {label} | {100 * f.late:.1f} % ({100 * f.late_wedge_q1:.0f}-"
+        f"{100 * f.late_wedge_q3:.0f} %) | {100 * f.plateau:.1f} % | {100 * f.shoulder:.1f} % "
+        f"| {f.shoulder_level:.2f} | {f.early:.4f} |"
     )
 
 
 def plot(name: str, range_m: np.ndarray, cum: np.ndarray, real, out: Path) -> None:
+    """Summed wedge transients, each normalised to unit counts in the gate."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    gate = (range_m >= GATE_M[0]) & (range_m <= GATE_M[1])
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.0))
-    one = model_wedges(cum, 1.0, 1).sum(axis=0)
-    scale = 1.0 / one.sum()
     for ax, log in zip(axes, (False, True), strict=True):
-        for up_to, colour in zip(
-            TABLE_ORDERS, ("k", "tab:blue", "tab:orange", "tab:red"), strict=True
-        ):
-            y = model_wedges(cum, 1.0, up_to).sum(axis=0) * scale
-            ax.plot(range_m, y, colour, lw=1, label=f"render, {up_to} bounce(s), white")
-        y = model_wedges(cum, 0.5, ORDERS[-1]).sum(axis=0) * scale
-        label = f"render, {ORDERS[-1]} bounces, reflectance 0.5"
-        ax.plot(range_m, y, "tab:green", lw=1, ls="--", label=label)
+        colours = ("k", "tab:blue", "tab:orange", "tab:red")
+        for up_to, colour in zip(TABLE_ORDERS, colours, strict=True):
+            y = model_wedges(cum, 1.0, up_to).sum(axis=0)
+            ax.plot(range_m, y / y[gate].sum(), colour, lw=1, label=f"{up_to} bounce(s), white")
+        y = model_wedges(cum, 0.5, ORDERS[-1]).sum(axis=0)
+        label = f"{ORDERS[-1]} bounces, reflectance 0.5"
+        ax.plot(range_m, y / y[gate].sum(), "tab:green", lw=1, ls="--", label=label)
         if real is not None:
             yr, rr = real
-            gate = (rr >= GATE_M[0]) & (rr <= GATE_M[1])
+            real_gate = (rr >= GATE_M[0]) & (rr <= GATE_M[1])
             s = unpedestal(yr, rr).sum(axis=0)
-            sel = gate & (rr < LATE_M)
-            # the real data scaled to the single-bounce render's counts below 4.6 m
-            k = one[(range_m >= GATE_M[0]) & (range_m < LATE_M)].sum() * scale / s[sel].sum()
             ax.plot(
-                rr[gate],
-                s[gate] * k,
-                color="0.6",
+                rr[real_gate],
+                s[real_gate] / s[real_gate].sum(),
+                color="0.55",
                 lw=0.8,
-                label="real, summed wedges less pedestal",
+                label="real 30 s file, pedestal removed",
             )
         for x in (PLATEAU_M[0], PLATEAU_M[1], LATE_M):
             ax.axvline(x, color="0.8", lw=0.6, ls=":")
@@ -217,14 +219,49 @@ def plot(name: str, range_m: np.ndarray, cum: np.ndarray, real, out: Path) -> No
         ax.set_xlabel("range c t / 2 (m)")
         if log:
             ax.set_yscale("log")
-            ax.set_ylim(1e-5, None)
+            ax.set_ylim(1e-6, None)
         else:
-            ax.set_ylabel("summed wedge transient (single bounce = 1)")
+            ax.set_ylabel("share of the gate's counts per 64 ps bin")
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"{name}: hidden light by bounce order (45 spots, 64 ps bins)", fontsize=10)
+    fig.suptitle(f"{name}: summed wedge transients by bounce order (45 spots)", fontsize=10)
     fig.tight_layout()
     fig.savefig(out, dpi=90)
     plt.close(fig)
+
+
+def near_relay(samples: int, seed: int) -> None:
+    """The occluder's hidden face as a second relay, for a detector patch beside it.
+
+    Staircase, last spot, 2 bounces: the detector at (0, 1.5 cm), beside the occluding
+    wall's hidden face, with that face white and black; their difference is the light
+    the face relays from the room into the patch.
+    """
+    scene, _ = load_scene("staircase")
+    phi = default_spot_angles_rad(NUM_SPOTS)[-1:]
+    beside = {"detector_xy_m": (0.0, 0.015), "samples_per_spot": samples}
+
+    def render(**kw) -> np.ndarray:
+        settings = MitransientSettings(**{**beside, **kw})
+        return render_spot_histograms_mitransient(
+            scene, phi, 0.0, BIN_S, NUM_BINS, settings=settings, rng=seed
+        )[0]
+
+    path = CACHE / f"near_relay_{samples}_{seed}.npy"
+    if path.is_file():
+        one, relay = np.load(path)
+    else:
+        one = render(max_bounces=1)
+        relay = render(max_bounces=2) - render(max_bounces=2, occluder_albedo=0.0)
+        CACHE.mkdir(parents=True, exist_ok=True)
+        np.save(path, np.stack([one, relay]))
+    range_m = 0.5 * SPEED_OF_LIGHT_M_PER_S * BIN_S * (np.arange(NUM_BINS) + 0.5)
+    print(f"near relay (detector beside the occluder): {relay.sum() / one.sum():.3f} x single")
+    for lo, hi in ((1.0, 1.5), (1.5, 2.5), (2.5, 3.8), (3.8, 4.6), (4.6, 7.5)):
+        sel = (range_m >= lo) & (range_m < hi)
+        print(
+            f"  {lo}-{hi} m: single {one[sel].sum() / one.sum():.3f}, "
+            f"relay {relay[sel].sum() / relay.sum():.3f}"
+        )
 
 
 def main() -> None:
@@ -236,9 +273,13 @@ def main() -> None:
     c = SPEED_OF_LIGHT_M_PER_S
     range_m = 0.5 * c * BIN_S * (np.arange(NUM_BINS) + 0.5)
     FIGURES.mkdir(parents=True, exist_ok=True)
-    print("| model | beyond 4.6 m (per wedge) | 3.84-4.2 m | 4.2-4.6 m | early level |")
-    print("|---|---|---|---|---|")
+    print(
+        "| model | beyond 4.6 m (wedge quartiles) | 3.84-4.2 m | 4.2-4.6 m "
+        "| level 4.2-4.6 / 3.84-4.2 m | early level |"
+    )
+    print("|---|---|---|---|---|---|")
     reals = {name: real_wedges(name, args.data) for name in REAL_FILES}
+    near_relay(args.samples, args.seed)
     for name, scene in scenes().items():
         cum = render_orders(scene, args.samples, args.seed)
         early_hi = nearest_range_m(scene) - 0.05

@@ -9,8 +9,11 @@ geometry as a Mitsuba scene and path-traces it with interreflections
 * the **laser spot**: a small Lambertian area emitter (a disk of radius
   ``emitter_radius_m`` facing up) on the floor at ``spot_radius_m (cos phi_k, sin phi_k)``,
   with radiance ``1 / (pi r^2)`` so that its radiance times its area is 1;
-* the **detector**: an irradiance meter on a small floor disk at ``detector_xy_m``, just
-  beyond the edge (y > 0), so that it sees the whole hidden half-space;
+* the **detector**: an irradiance meter on a small floor disk at ``detector_xy_m``, next to
+  the edge on the open side, just beyond the occluding wall's plane (y > 0): it sees the
+  whole hidden half-space and the occluding wall edge-on (a detector patch beside the
+  wall's hidden face would also collect the light that face relays from the room:
+  docs/multibounce.md);
 * the **occluding wall**: the half-plane ``x >= 0, y = 0``, one-sided: its hidden face
   (normal +y) reflects with ``occluder_albedo``, its visible face is black (the visible
   room is not rendered: its light is the flat level of the simulator, as in eq. (S.1));
@@ -100,7 +103,8 @@ class MitransientSettings:
         would touch the occluding wall's plane.
     detector_xy_m : tuple of float
         Floor position (x, y) of the detector patch's centre (m); ``y`` > ``detector_radius_m``
-        (beyond the edge).
+        (beyond the occluding wall's plane). Default: 1.5 cm from the edge on the open
+        side, 2 mm beyond the plane.
     detector_radius_m : float
         Radius of the detector patch (m), > 0; the irradiance is averaged over it.
     floor_albedo : float
@@ -115,8 +119,8 @@ class MitransientSettings:
     samples_per_spot: int = 2**22
     spot_radius_m: float = 0.015
     emitter_radius_m: float = 5e-4
-    detector_xy_m: tuple[float, float] = (0.0, 0.015)
-    detector_radius_m: float = 2e-3
+    detector_xy_m: tuple[float, float] = (-0.015, 0.002)
+    detector_radius_m: float = 1e-3
     floor_albedo: float = 1.0
     occluder_albedo: float = 1.0
     variant: str = "llvm_ad_mono"
