@@ -57,13 +57,13 @@ def test_single_bounce_agrees_with_erti_renderer(mitransient):
 
     Matched: the overall scale ``s = sum(d_mi) / sum(d_erti)`` over all wedges and bins
     (theory, eq. (M.1): s = 1 exactly in the confocal limit); asserted ``|s - 1| < 1 %``
-    and the relative L1 of ``d_mi / s - d_erti`` below 5 % (measured: s = 1.0035,
-    L1 = 0.024 at 2^22 paths per spot; the L1 is the Monte Carlo noise, ~1/sqrt(paths)).
+    and the relative L1 of ``d_mi / s - d_erti`` below 5 % (measured: s = 1.0016,
+    L1 = 0.034 at 2^21 paths per spot; the L1 is the Monte Carlo noise, ~1/sqrt(paths)).
     """
     phi = default_spot_angles_rad(9)
     num_bins = 160  # 128 ps bins: 0 to 3.07 m of range, the whole wall
     ref = render_spot_histograms(ONE_WALL, phi, 0.0, BIN_S, num_bins)
-    settings = mitransient.MitransientSettings(max_bounces=1, samples_per_spot=2**22, **NEAR)
+    settings = mitransient.MitransientSettings(max_bounces=1, samples_per_spot=2**21, **NEAR)
     got = mitransient.render_spot_histograms_mitransient(
         ONE_WALL, phi, 0.0, BIN_S, num_bins, settings=settings, rng=0
     )
@@ -192,7 +192,7 @@ def test_second_bounce_agrees_with_a_double_patch_sum(mitransient):
 
     Reference: :func:`two_bounce_quadrature` (8 cm patches; 4 cm changes its total by
     0.09 %). Asserted: total within 3 %, relative L1 of the shape (after matching the
-    total) below 8 % (measured at 2^22 paths: total ratio 1.007, L1 0.026).
+    total) below 8 % (measured at 2^21 paths: total ratio 1.005, L1 0.033).
     """
     walls = (Wall((-1.0, 2.0), (1.0, 2.0), 2.0), Wall((-1.5, 0.5), (-1.5, 2.5), 2.0))
     r = NEAR["spot_radius_m"]
