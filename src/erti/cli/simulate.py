@@ -32,6 +32,13 @@ def register(subparsers) -> None:
         "seed, printed and recorded in the file's provenance notes)",
     )
     p.add_argument("--list", action="store_true", help="list the built-in scenes and exit")
+    p.add_argument(
+        "--renderer",
+        choices=("builtin", "mitransient"),
+        default="builtin",
+        help="hidden-light renderer: erti's single-bounce one (default) or Mitsuba 3 + "
+        "mitransient with interreflections (needs erti[render]; docs/multibounce.md)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -56,7 +63,12 @@ def run(args: argparse.Namespace) -> int:
     check_outputs({"-o": args.output}, inputs=[args.scene])
     scene, acquisition = load_scene(args.scene)
     seed = secrets.randbits(63) if args.seed is None else args.seed
-    meas = simulate(scene, acquisition, rng=seed)
+    if args.renderer == "mitransient":
+        from erti.render_mitransient import simulate_mitransient
+
+        meas = simulate_mitransient(scene, acquisition, rng=seed)
+    else:
+        meas = simulate(scene, acquisition, rng=seed)
     prov = meas.provenance
     meas = meas.replace(
         provenance=dataclasses.replace(prov, notes=f"{prov.notes}\nnoise seed: {seed}")
