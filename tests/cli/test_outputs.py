@@ -170,3 +170,20 @@ def test_reconstruct_checks_the_memory_budget_before_sampling(meas_file, monkeyp
     rc, _, err = _run(["reconstruct", str(meas_file), "-o", str(folder / "r.json"), "--quiet"])
     assert rc == 2 and "memory budget of 97.7 KiB" in _one_line(err)
     assert _unchanged(folder) == before
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["convert", "{m}", "--to", "erti", "-o", "{m}"],
+        ["convert", "{m}", "--to", "tal", "-o", "{d}"],
+        ["live", "--replay", "{m}", "-o", "{m}"],
+    ],
+)
+def test_convert_and_live_do_not_overwrite_their_input(meas_file, argv):
+    folder = meas_file.parent
+    before = _unchanged(folder)
+    rc, _, err = _run([a.format(m=meas_file, d=folder) for a in argv])
+    assert rc == 2 and ("is the input file" in err or "is a directory" in err), err
+    _one_line(err)
+    assert _unchanged(folder) == before

@@ -37,6 +37,8 @@ _MISUSES = {
                "missing_input", "fifo"],
     "report": ["bogus_option", "out_dir", "out_is_input", "read_only", "missing_input"],
     "plot": ["bogus_option", "out_file", "missing_input", "fifo"],
+    "convert": ["bogus_option", "out_dir", "out_is_input", "read_only", "missing_input", "fifo",
+                "directory"],
 }  # fmt: skip
 
 
@@ -97,6 +99,7 @@ def _argv(case, folder: Path, files: dict[str, Path]) -> list[str]:
         "export": ["export", str(files["result"]), "-o", str(folder / "room.ply")],
         "report": ["report", str(files["result"]), "-o", str(folder / "r.html")],
         "plot": ["plot", str(files["result"]), "-o", str(folder / "figures")],
+        "convert": ["convert", str(files["meas"]), "--to", "erti", "-o", str(folder / "c.h5")],
     }[command]
     argv = list(base)
     out_index = argv.index("-o") + 1 if "-o" in argv else None

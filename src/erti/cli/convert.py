@@ -34,9 +34,11 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     """Handle ``erti convert``; returns the exit status."""
     from erti import datasets
+    from erti.cli._inputs import check_outputs
     from erti.io import tal
 
     path = args.input
+    check_outputs({"-o": args.output}, inputs=[path])
     if not datasets.is_dataset_name(path) and Path(path).is_file() and tal.is_tal_capture(path):
         meas = tal.read_tal(path)
     else:

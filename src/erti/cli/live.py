@@ -81,13 +81,13 @@ def _printer(quiet: bool, server):
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``erti live``; returns the exit status."""
+    from erti.cli._inputs import check_outputs
     from erti.constants import DEFAULT_SPOT_SPAN_RAD
     from erti.live._engine import ReconstructionSettings, load_settings
     from erti.live.settings import LiveSettings
 
     output = Path(args.output)
-    if not output.parent.resolve().is_dir():
-        raise ErtiError(f"{output}: output folder {output.parent} does not exist")
+    check_outputs({"-o": output}, inputs=[args.replay, args.config])
     if args.spots is not None and args.spots < 2:
         raise ErtiError(f"--spots must be at least 2, got {args.spots}")
     if args.adaptive and args.replay is None:
