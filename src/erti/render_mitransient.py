@@ -96,8 +96,8 @@ class MitransientSettings:
     samples_per_spot : int
         Monte Carlo paths traced from the detector per spot, >= 1.
     spot_radius_m : float
-        Radius of the arc of laser spots about the edge base (m), > 0 (erti-model.md
-        section 1: ~1.5 cm).
+        Radius of the arc of laser spots about the edge base (m), > 0 (docs/data-format.md:
+        about 1.5 cm).
     emitter_radius_m : float
         Radius of the emitting disk at each spot (m), > 0; shrunk per spot if the disk
         would touch the occluding wall's plane.

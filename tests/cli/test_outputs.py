@@ -130,7 +130,7 @@ def test_usage_errors_are_one_line():
 
 def test_result_records_the_input_path_and_hash(meas_file, tmp_path):
     out = tmp_path / "r.json"
-    rc, _, err = _run(["reconstruct", str(meas_file), "-o", str(out), "--iterations", "4",
+    rc, _, err = _run(["reconstruct", str(meas_file), "-o", str(out), "--iterations", "20",
                        "--chains", "1", "--quiet"])  # fmt: skip
     assert rc == 0, err
     d = json.loads(out.read_text())

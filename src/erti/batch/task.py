@@ -68,7 +68,7 @@ def reduced_chi2(result: Reconstruction, measurement: Measurement) -> float:
     result kept and the analysis bins ``i`` (rebinned by ``model["time_rebin"]``) at
     ranges ``>= model["min_range_m"]`` where either spot recorded counts; ``y`` is the
     wedge difference ``m_{k+1} - m_k``, ``v = m_{k+1} + m_k`` its Skellam variance
-    (erti-model.md section 2; docs/inference.md), ``g u`` the model (gain times the
+    (docs/inference.md, section 3), ``g u`` the model (gain times the
     closed-form transient of the result's facets and ceiling, with its instrument
     response). 1 means the residuals are as large as the photon noise; the model's known
     omissions on real data (docs/results.md) push it above 1.

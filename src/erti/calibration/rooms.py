@@ -207,7 +207,7 @@ def random_room(
 
 
 def wedge_edges_rad(num_spots: int, spot_span_rad: float = DEFAULT_SPOT_SPAN_RAD) -> np.ndarray:
-    """Azimuth limits of the wedges, ``[phi_{k+1} + pi, phi_k + pi]`` (erti-model.md 1).
+    """Azimuth limits of the wedges, ``[phi_{k+1} + pi, phi_k + pi]`` (docs/data-format.md).
 
     Returns
     -------
@@ -306,7 +306,7 @@ def model_measurement(
 ) -> tuple[Measurement, list[np.ndarray]]:
     """Simulate a measurement with the inference's own model (see the module docstring).
 
-    Spot ``k`` sees wedges ``0..k-1`` (erti-model.md section 1), so for the facets
+    Spot ``k`` sees wedges ``0..k-1`` (docs/data-format.md), so for the facets
     ``F_j = facetize(scene)[j]`` and the ceiling ``(z_c, a_c)``:
 
         mean[k, i] = dwell_s * ( gain * sum_{j < k} T_j[i] + visible + background )   (C.1)

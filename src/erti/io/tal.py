@@ -55,7 +55,7 @@ from erti.scene import Scene
 __all__ = ["DEFAULT_SPOT_ARC_RADIUS_M", "is_tal_capture", "read_tal", "write_tal"]
 
 #: Radius of the spot arc written when a measurement does not know its own (m): the
-#: 2020 hardware's semicircle of about 1.5 cm (erti-model.md section 1).
+#: 2020 hardware's semicircle of about 1.5 cm (docs/data-format.md).
 DEFAULT_SPOT_ARC_RADIUS_M = 0.015
 
 # tal.enums values (tal/enums.py), so that writing needs no tal install
