@@ -21,8 +21,8 @@ reflectances, so for rooms of one reflectance ``rho`` the order-``n`` light scal
 The same figures are measured on the real 2020 files (``last spot - spot 0`` in the
 gate), if the data folder is there.
 
-Run from the repo root: ``.venv/bin/python studies/multibounce.py`` (~15 min on 2 shared
-cores; renders are cached in ``build/multibounce/``). Writes
+Run from the repo root: ``.venv/bin/python studies/multibounce.py --samples 4194304``
+(~45 min on 2 heavily shared cores; renders are cached in ``build/multibounce/``). Writes
 ``docs/figures/multibounce_*.png`` and prints the tables of docs/multibounce.md.
 """
 
@@ -55,6 +55,8 @@ GATE_M = (0.65, 7.35)  # the 2020 detector's gate (bins ~273-3067 at 16 ps)
 LATE_M = 4.6
 PLATEAU_M = (3.84, 4.2, 4.6)
 RHOS = (1.0, 0.8, 0.5)
+#: Reflectances of the sweep printed under each room's table.
+SWEEP = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 ORDERS = (1, 2, 3, 4, 5)
 #: Orders shown in the tables.
 TABLE_ORDERS = (1, 2, 3, 5)
@@ -289,6 +291,10 @@ def main() -> None:
                     continue
                 f = fractions(model_wedges(cum, rho, up_to), range_m, early_hi)
                 print(row(f"{name}, {up_to} bounce(s), reflectance {rho}", f))
+        sweep = [fractions(model_wedges(cum, r, ORDERS[-1]), range_m, early_hi) for r in SWEEP]
+        print(f"  {name}, {ORDERS[-1]} bounces, reflectance {SWEEP}:")
+        print("    beyond 4.6 m: " + " ".join(f"{100 * f.late:.1f} %" for f in sweep))
+        print("    level ratio:  " + " ".join(f"{f.shoulder_level:.2f}" for f in sweep))
         orders = np.diff(cum, axis=0, prepend=0.0)[:, -1].sum(axis=1)
         print(f"  {name}: light per order / single bounce: {np.round(orders / orders[0], 3)}")
         real = reals.get("staircase_30s" if name == "staircase" else "empty_room_30s")

@@ -6,9 +6,9 @@ single-bounce, confocal weight (3.1) over surface patches, this module builds th
 geometry as a Mitsuba scene and path-traces it with interreflections
 (docs/multibounce.md):
 
-* the **laser spot**: a small Lambertian area emitter (a disk of radius
-  ``emitter_radius_m`` facing up) on the floor at ``spot_radius_m (cos phi_k, sin phi_k)``,
-  with radiance ``1 / (pi r^2)`` so that its radiance times its area is 1;
+* the **laser spot**: a small Lambertian floor disk (radius ``emitter_radius_m``, facing
+  up) at ``spot_radius_m (cos phi_k, sin phi_k)``, whose radiance times area is 1 (by
+  reciprocity the renderer swaps the roles: the detector patch emits, the spot measures);
 * the **detector**: an irradiance meter on a small floor disk at ``detector_xy_m``, next to
   the edge on the open side, just beyond the occluding wall's plane (y > 0): it sees the
   whole hidden half-space and the occluding wall edge-on (a detector patch beside the
@@ -39,9 +39,11 @@ the occluder's hidden face); the relay reflections at the floor spot and the det
 patch are not counted. Mitsuba's ``max_depth`` is ``max_bounces + 1``.
 
 Differencing. Every spot is rendered with the same Monte Carlo seed (common random
-numbers): the paths traced from the detector are the same for every spot, only the
-emitter's position and visibility differ, so ``m_{k+1} - m_k`` carries only the Monte
-Carlo noise of wedge ``k``'s own light, not that of the whole room.
+numbers): the paths are traced from the spot (the sensor, by reciprocity: see
+``_scene_dict``) with the same random numbers for every spot, so they leave in the same
+directions from origins ~1 mm apart and differ where the occluding wall cuts them; thus
+``m_{k+1} - m_k`` carries only the Monte Carlo noise of wedge ``k``'s own light, not that
+of the whole room.
 """
 
 from __future__ import annotations
@@ -94,10 +96,10 @@ class MitransientSettings:
     max_bounces : int
         Reflections at hidden surfaces per path, >= 1 (1: erti's single bounce).
     samples_per_spot : int
-        Monte Carlo paths traced from the detector per spot, >= 1.
+        Monte Carlo paths per spot (traced from the spot, by reciprocity), >= 1.
     spot_radius_m : float
-        Radius of the arc of laser spots about the edge base (m), > 0 (erti-model.md
-        section 1: ~1.5 cm).
+        Radius of the arc of laser spots about the edge base (m), > 0 (Rapp et al.
+        2020: ~1.5 cm).
     emitter_radius_m : float
         Radius of the emitting disk at each spot (m), > 0; shrunk per spot if the disk
         would touch the occluding wall's plane.
