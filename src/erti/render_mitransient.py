@@ -67,7 +67,7 @@ from erti.irf import gaussian_irf
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 from erti.render import apply_irf
 from erti.scene import Scene
-from erti.simulate import Acquisition, resolve_first_bin_s
+from erti.simulate import Acquisition, instrument_effects, resolve_first_bin_s
 
 __all__ = [
     "INSTALL_HINT",
@@ -450,7 +450,8 @@ def expected_counts_mitransient(
 ) -> np.ndarray:
     """Mean photon counts per spot and bin, eq. (S.1) with the multi-bounce transient.
 
-    ``mean = dwell_s * (gain * (irf * h_k) + visible + background)`` exactly as
+    ``mean = dwell_s * (gain * (irf * h_k) + visible + background)`` plus the
+    acquisition's instrument effects (:func:`erti.simulate.instrument_effects`), exactly as
     :func:`erti.simulate.expected_counts`, with ``h_k`` from
     :func:`render_spot_histograms_mitransient` (same units, so the same gain).
 
@@ -461,9 +462,10 @@ def expected_counts_mitransient(
     """
     acq = Acquisition() if acquisition is None else acquisition
     irf = None if acq.irf_fwhm_s is None else gaussian_irf(acq.irf_fwhm_s, acq.bin_width_s)
+    angles = default_spot_angles_rad(acq.num_spots, acq.spot_span_rad)
     hidden = render_spot_histograms_mitransient(
         scene,
-        default_spot_angles_rad(acq.num_spots, acq.spot_span_rad),
+        angles,
         resolve_first_bin_s(scene, acq),
         acq.bin_width_s,
         acq.num_bins,
@@ -473,7 +475,9 @@ def expected_counts_mitransient(
     )
     flat = acq.visible_counts_per_bin_per_s + acq.background_counts_per_bin_per_s
     # eq. (S.1); Monte Carlo and IRF ringing may dip below zero: clip to a Poisson mean
-    return np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+    mean = np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+    # the acquisition's instrument effects (pedestal, ...), eq. (S.3), as erti.simulate adds
+    return mean + instrument_effects(scene, acq, angles, acq.dwell_s * acq.gain * hidden)
 
 
 def simulate_mitransient(
