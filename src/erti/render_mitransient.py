@@ -6,9 +6,9 @@ single-bounce, confocal weight (3.1) over surface patches, this module builds th
 geometry as a Mitsuba scene and path-traces it with interreflections
 (docs/multibounce.md):
 
-* the **laser spot**: a small Lambertian area emitter (a disk of radius
-  ``emitter_radius_m`` facing up) on the floor at ``spot_radius_m (cos phi_k, sin phi_k)``,
-  with radiance ``1 / (pi r^2)`` so that its radiance times its area is 1;
+* the **laser spot**: a small Lambertian floor disk (radius ``emitter_radius_m``, facing
+  up) at ``spot_radius_m (cos phi_k, sin phi_k)``, whose radiance times area is 1 (by
+  reciprocity the renderer swaps the roles: the detector patch emits, the spot measures);
 * the **detector**: an irradiance meter on a small floor disk at ``detector_xy_m``, next to
   the edge on the open side, just beyond the occluding wall's plane (y > 0): it sees the
   whole hidden half-space and the occluding wall edge-on (a detector patch beside the
@@ -39,9 +39,11 @@ the occluder's hidden face); the relay reflections at the floor spot and the det
 patch are not counted. Mitsuba's ``max_depth`` is ``max_bounces + 1``.
 
 Differencing. Every spot is rendered with the same Monte Carlo seed (common random
-numbers): the paths traced from the detector are the same for every spot, only the
-emitter's position and visibility differ, so ``m_{k+1} - m_k`` carries only the Monte
-Carlo noise of wedge ``k``'s own light, not that of the whole room.
+numbers): the paths are traced from the spot (the sensor, by reciprocity: see
+``_scene_dict``) with the same random numbers for every spot, so they leave in the same
+directions from origins ~1 mm apart and differ where the occluding wall cuts them; thus
+``m_{k+1} - m_k`` carries only the Monte Carlo noise of wedge ``k``'s own light, not that
+of the whole room.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ from erti.irf import gaussian_irf
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 from erti.render import apply_irf
 from erti.scene import Scene
-from erti.simulate import Acquisition, resolve_first_bin_s
+from erti.simulate import Acquisition, instrument_effects, resolve_first_bin_s
 
 __all__ = [
     "INSTALL_HINT",
@@ -94,10 +96,10 @@ class MitransientSettings:
     max_bounces : int
         Reflections at hidden surfaces per path, >= 1 (1: erti's single bounce).
     samples_per_spot : int
-        Monte Carlo paths traced from the detector per spot, >= 1.
+        Monte Carlo paths per spot (traced from the spot, by reciprocity), >= 1.
     spot_radius_m : float
-        Radius of the arc of laser spots about the edge base (m), > 0 (docs/data-format.md:
-        about 1.5 cm).
+        Radius of the arc of laser spots about the edge base (m), > 0 (Rapp et al.
+        2020: ~1.5 cm).
     emitter_radius_m : float
         Radius of the emitting disk at each spot (m), > 0; shrunk per spot if the disk
         would touch the occluding wall's plane.
@@ -448,7 +450,8 @@ def expected_counts_mitransient(
 ) -> np.ndarray:
     """Mean photon counts per spot and bin, eq. (S.1) with the multi-bounce transient.
 
-    ``mean = dwell_s * (gain * (irf * h_k) + visible + background)`` exactly as
+    ``mean = dwell_s * (gain * (irf * h_k) + visible + background)`` plus the
+    acquisition's instrument effects (:func:`erti.simulate.instrument_effects`), exactly as
     :func:`erti.simulate.expected_counts`, with ``h_k`` from
     :func:`render_spot_histograms_mitransient` (same units, so the same gain).
 
@@ -459,9 +462,10 @@ def expected_counts_mitransient(
     """
     acq = Acquisition() if acquisition is None else acquisition
     irf = None if acq.irf_fwhm_s is None else gaussian_irf(acq.irf_fwhm_s, acq.bin_width_s)
+    angles = default_spot_angles_rad(acq.num_spots, acq.spot_span_rad)
     hidden = render_spot_histograms_mitransient(
         scene,
-        default_spot_angles_rad(acq.num_spots, acq.spot_span_rad),
+        angles,
         resolve_first_bin_s(scene, acq),
         acq.bin_width_s,
         acq.num_bins,
@@ -471,7 +475,9 @@ def expected_counts_mitransient(
     )
     flat = acq.visible_counts_per_bin_per_s + acq.background_counts_per_bin_per_s
     # eq. (S.1); Monte Carlo and IRF ringing may dip below zero: clip to a Poisson mean
-    return np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+    mean = np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
+    # the acquisition's instrument effects (pedestal, ...), eq. (S.3), as erti.simulate adds
+    return mean + instrument_effects(scene, acq, angles, acq.dwell_s * acq.gain * hidden)
 
 
 def simulate_mitransient(
