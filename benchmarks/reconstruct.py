@@ -225,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     c = result.ceiling
     print(
         f"result:   {len(result.facets)} facets in {len(result.wedges)} wedges, ceiling "
-        f"{c.height_m:.2f} +- {c.height_std_m:.2f} m, max split R-hat {rhat:.2f}"
+        f"{c.height_m:.2f} +- {c.height_std_m:.2f} m, max rank-normalised R-hat {rhat:.2f}"
     )
     _steps(result, args.data)
     _reference_time(args.data)
