@@ -98,8 +98,9 @@ def main(argv: list[str] | None = None) -> int:
             res = reconstruct(meas, settings, seed=args.seed)
             wall, cpu = time.perf_counter() - t, _cpu_s() - c
             d, tm = res.diagnostics, res.timing
-            rhat = [d["rhat"][q] for q in QUANTITIES]
-            ess = [d["ess_bulk"][q] for q in QUANTITIES]
+            nan = float("nan")
+            rhat = [nan if d["rhat"][q] is None else d["rhat"][q] for q in QUANTITIES]
+            ess = [nan if d["ess_bulk"][q] is None else d["ess_bulk"][q] for q in QUANTITIES]
             least = min(e for e in ess if e == e) if any(e == e for e in ess) else float("nan")
             levels = "+".join(f"{s:.1f}" for s in tm["levels_s"])
             idle = tm["initialisation_cpu_s"] + sum(tm["levels_cpu_s"]) + tm["summary_cpu_s"]

@@ -221,7 +221,10 @@ def main(argv: list[str] | None = None) -> int:
         f"speed:    {moves:,} moves in total -> {moves / med:,.0f} moves/s "
         f"({moves / med / settings.chains:,.0f} per chain)"
     )
-    rhat = max((v for v in result.diagnostics["rhat"].values() if v == v), default=float("nan"))
+    rhat = max(
+        (v for v in result.diagnostics["rhat"].values() if v is not None and v == v),
+        default=float("nan"),
+    )
     c = result.ceiling
     print(
         f"result:   {len(result.facets)} facets in {len(result.wedges)} wedges, ceiling "

@@ -8,6 +8,7 @@ import pytest
 
 from erti.inference.run import reconstruct
 from erti.inference.settings import ReconstructionSettings
+from erti.reconstruction import Reconstruction
 from erti.scene import Scene
 from erti.simulate import Acquisition, simulate
 
@@ -45,3 +46,8 @@ def test_same_seed_same_json_other_seed_other_result(measurement, chains):
     # not just the recorded seed: the samples, hence the posterior summaries, differ
     assert a.to_dict()["facets"] != c.to_dict()["facets"]
     assert a.diagnostics["chains_map_log_posterior"] != c.diagnostics["chains_map_log_posterior"]
+    # diagnostics that cannot be computed (one chain: no R-hat) are None, not NaN, so the
+    # result survives its JSON form unchanged
+    assert Reconstruction.from_dict(json.loads(json.dumps(a.to_dict()))) == a
+    if chains == 1:
+        assert a.diagnostics["rhat"]["log_posterior"] is None

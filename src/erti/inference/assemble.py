@@ -9,6 +9,7 @@ fine level, post-processed; the per-facet posterior statistics
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 
@@ -71,18 +72,24 @@ class FineLevelSummary:
     fallback: list[int]
 
 
-def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float]]:
+def _number(x: float) -> float | None:
+    """``x``, or ``None`` where it is not finite (so that results survive JSON unchanged)."""
+    return float(x) if math.isfinite(x) else None
+
+
+def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float | None]]:
     """R-hat and ESS of a facet's distance and height over its matched samples.
 
     Each chain contributes its records that hold a matched facet (in order); chains are
     truncated to the shortest, so a facet missing from most records of one chain gets
-    few draws (and NaN below 4).
+    few draws. ``None`` where not computable (fewer than 4 draws, one chain).
     """
-    out: dict[str, dict[str, float]] = {"rhat": {}, "ess_bulk": {}, "ess_tail": {}}
+    out: dict[str, dict[str, float | None]] = {"rhat": {}, "ess_bulk": {}, "ess_tail": {}}
     for col, key in ((0, "distance_m"), (1, "height_m")):
         draws = [m[~np.isnan(m[:, col]), col] for m in f.matched]
         d = summarise_draws(draws)
-        out["rhat"][key], out["ess_bulk"][key], out["ess_tail"][key] = d
+        for name, value in zip(("rhat", "ess_bulk", "ess_tail"), d, strict=True):
+            out[name][key] = _number(value)
     return out
 
 
@@ -209,9 +216,9 @@ def assemble(
         for k in fs.fallback
     ]
     diagnostics = {
-        "rhat": {k: v.rhat for k, v in scalars.items()},
-        "ess_bulk": {k: v.ess_bulk for k, v in scalars.items()},
-        "ess_tail": {k: v.ess_tail for k, v in scalars.items()},
+        "rhat": {k: _number(v.rhat) for k, v in scalars.items()},
+        "ess_bulk": {k: _number(v.ess_bulk) for k, v in scalars.items()},
+        "ess_tail": {k: _number(v.ess_tail) for k, v in scalars.items()},
         "rhat_method": "rank-normalised split R-hat, bulk and tail ESS (Vehtari et al. 2021)",
         "num_chains": len(chains),
         "acceptance": {k: (a / t if t else 0.0) for k, (a, t) in acceptance.items()},
