@@ -160,3 +160,19 @@ def test_watch_takes_files_as_they_appear(box_measurement, tmp_path):
     assert [n for n, _ in seen] == [1, 2, 3, 4, 5, 5]
     assert [len(w) for _, w in seen] == [0, 1, 2, 3, 4, 4]
     assert len(result.wedges) == 4
+
+
+def test_adaptive_replay_records_each_spots_dwell(box_file, tmp_path):
+    out = tmp_path / "live.json"
+    code, _, err = _run(
+        ["live", "--replay", str(box_file), "-o", str(out), "--adaptive", "--dwell-step-s", "10"]
+    )
+    assert code == 0, err
+    live = load_reconstruction(out).diagnostics["live"]
+    assert live["dwell_s"][0] == 15.0  # half the maximum (the file's 30 s)
+    assert set(live["dwell_s"][1:]) <= {10.0, 20.0, 30.0}
+    assert live["total_dwell_s"] == sum(live["dwell_s"])
+    code, _, err = _run(
+        ["live", "--replay", str(box_file), "-o", str(out), "--adaptive", "--max-dwell-s", "60"]
+    )
+    assert code == 2 and "exceeds the measurement's dwell" in err
