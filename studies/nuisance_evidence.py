@@ -4,7 +4,10 @@ For every 2020 file given (default: the six 30 s files) this reconstructs at the
 settings (seed 0) with the nuisance terms switched as listed in ``--variants`` and prints,
 per variant, the overall chi^2/dof, the worst wedge, the ceiling, the number of facets and
 the setup estimates (pedestal fraction, late-light onset and exponent, visible delay over
-the scan). ``--json OUT`` also writes the table as JSON.
+the scan). ``--json OUT`` also writes the table as JSON. ``--windows`` also prints where
+the remaining excess chi^2 lies: per range window, ``sum (z^2 - 1)`` over the gated bins
+of the normalised residuals (from the samples file's ``fit`` group) and the part coherent
+across wedges, ``sum_t (sum_k z_kt)^2 / L - 1``.
 
 Run from the repo root: ``.venv/bin/python studies/nuisance_evidence.py [FILES...]``.
 """
@@ -31,14 +34,41 @@ VARIANTS = {
     "ped+late": dict(pedestal=True, late_light=True, visible_shift=False),
     "ped+shift": dict(pedestal=True, late_light=False, visible_shift=True),
     "all": dict(pedestal=True, late_light=True, visible_shift=True),
+    "default": {},
 }
 
 
-def run(path: Path, variant: str, seed: int = 0, **extra) -> dict:
+WINDOWS_M = (0.6, 0.9, 1.05, 1.5, 2.5, 3.0, 3.1, 3.75, 3.95, 4.6, 7.5)
+
+
+def excess_by_window(samples: Path) -> list[tuple[float, float, float, float]]:
+    """(lo, hi, excess chi^2, coherent excess) per range window from a samples file."""
+    import h5py
+
+    with h5py.File(samples, "r") as f:
+        z = f["fit/residuals"][()].astype(float)
+        r = f["fit/range_m"][()]
+    gate = z != 0
+    L = z.shape[0]
+    out = []
+    for lo, hi in zip(WINDOWS_M[:-1], WINDOWS_M[1:], strict=True):
+        sel = (r >= lo) & (r < hi)
+        ex = float(((z[:, sel] ** 2 - 1) * gate[:, sel]).sum())
+        coh = z[:, sel].sum(axis=0) ** 2 / L - 1
+        out.append((lo, hi, ex, float(coh[gate[:, sel].any(axis=0)].sum())))
+    return out
+
+
+def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra) -> dict:
     """One reconstruction's figures (plain data)."""
+    import tempfile
+
     meas = read_measurement(path)
     s = ReconstructionSettings(**VARIANTS[variant], **extra)
-    rec = reconstruct(meas, s, seed=seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        samples = Path(tmp) / "samples.h5" if windows else None
+        rec = reconstruct(meas, s, seed=seed, samples_path=samples)
+        table = excess_by_window(samples) if windows else []
     fit = rec.diagnostics["fit"]
     w = np.array(fit["wedge_chi2_per_dof"])
     albedo = np.array([f.albedo for f in rec.facets])
@@ -54,6 +84,7 @@ def run(path: Path, variant: str, seed: int = 0, **extra) -> dict:
         "faint": faint,
         "runtime_s": rec.runtime_s,
         "nuisance": rec.model["nuisance"],
+        "windows": table,
     }
 
 
@@ -63,13 +94,14 @@ def main(argv=None) -> None:
     ap.add_argument("--variants", default="none,all")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--irf-fwhm-ps", type=float, default=None)
+    ap.add_argument("--windows", action="store_true", help="excess chi^2 by range window")
     args = ap.parse_args(argv)
     files = args.files or [DATA / f"{s}_30s.mat" for s in SCENES]
     extra = {} if args.irf_fwhm_ps is None else {"irf_fwhm_s": args.irf_fwhm_ps * 1e-12}
     rows = []
     for path in files:
         for v in args.variants.split(","):
-            r = run(path, v, **extra)
+            r = run(path, v, windows=args.windows, **extra)
             rows.append(r)
             n = r["nuisance"]
             ped = n.get("pedestal", {}).get("fraction", math.nan)
@@ -83,6 +115,12 @@ def main(argv=None) -> None:
                 f" delay {vis[-1] * 1e12:+.0f} ps  {r['runtime_s']:.1f} s",
                 flush=True,
             )
+            total = sum(w[2] for w in r["windows"]) or 1.0
+            for lo, hi, ex, coh in r["windows"]:
+                print(
+                    f"    {lo:4.2f}-{hi:4.2f} m: excess {ex:7.0f} ({100 * ex / total:5.1f} %), "
+                    f"coherent across wedges {coh:6.0f}"
+                )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 

@@ -207,7 +207,8 @@ def _terms_runs(data_dir: Path, work_dir: Path, seed: int) -> dict:
                 "--quiet",
             )
         after_json = work_dir / f"{name}.json"
-        if not (REUSE and after_json.is_file()):
+        if not ((REUSE or name.endswith("_30s")) and after_json.is_file()):
+            # the 30 s files at the defaults were reconstructed above (same file name)
             _erti("reconstruct", str(path), "-o", str(after_json), "--seed", str(seed), "--quiet")
         runs[name] = (_load(before_json), _load(after_json))
         b, a = runs[name]
@@ -299,6 +300,20 @@ def _terms_section(runs: dict, ref: Reconstruction, truth) -> list[str]:
                 cells.append(f"{agree}/{len(common)} ({100 * agree / max(len(common), 1):.0f} %)")
             add(f"| {name} vs 60 s | {cells[0]} | {cells[1]} |")
         add("")
+    add(
+        "**Where the remaining excess lies** (`.venv/bin/python studies/nuisance_evidence.py "
+        "FILES --variants default --windows`: excess chi^2 `sum (z^2 - 1)` of the normalised "
+        "residuals per range window, and its part coherent across wedges). empty_room_30s "
+        "(excess 2120 in all): 1.5-2.5 m 34 %, 3.95-4.6 m 17 %, 2.5-3.0 m 13 %, 3.1-3.75 m "
+        "12 %; staircase_30s (2520): 1.05-1.5 m (the step returns) 35 %, 1.5-2.5 m 24 %, "
+        "4.6-7.5 m 20 %. The coherent part is within +-100 in every window: what remains "
+        "is wedge by wedge, where the walls and steps return light, i.e. the shapes of the "
+        "surfaces (step tops are horizontal, which vertical facets cannot represent; walls "
+        "end inside wedges), not a missing additive term. The late-light and visible-shift "
+        "terms that would remove the rest of the coherent part are off by default "
+        '(docs/model.md, "Which terms are on by default").'
+    )
+    add("")
     return L
 
 

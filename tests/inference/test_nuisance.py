@@ -198,3 +198,28 @@ def test_fit_statistics_use_the_conditional_mean():
 def test_nuisance_switches_are_validated(key):
     with pytest.raises(ErtiError, match=key):
         ReconstructionSettings.from_mapping({key: "yes"})
+
+
+def test_samples_file_holds_the_normalised_residuals(tmp_path):
+    h5py = pytest.importorskip("h5py")
+    from erti.inference.samples import write_samples
+
+    rng = np.random.default_rng(4)
+    post, basis, mu, std = _posterior(1, rng)
+    d = post.data
+    F = np.zeros((L, post.capacity, 4))
+    F[:, 0] = ROWS[0]
+    state = post.make_state(F, np.ones(L, np.int64), 0.0, 0.0)
+    write_samples(tmp_path / "s.h5", [], post, wedge_offset=1, state=state)
+    m = _model()
+    with h5py.File(tmp_path / "s.h5", "r") as f:
+        assert f.attrs["format_version"] == 2
+        z = f["fit/residuals"][()]
+        np.testing.assert_array_equal(f["fit/wedge"][()], np.arange(L) + 1)
+        assert f["fit/range_m"].shape == (T,)
+        for k in range(L):
+            W = d.inv_var[k]
+            A = float(np.sum(W * basis[k, 0] ** 2)) + 1.0 / std[k, 0] ** 2
+            beta = (float(np.sum(W * basis[k, 0] * (d.y[k] - m))) + mu[k, 0] / std[k, 0] ** 2) / A
+            want = (d.y[k] - m - beta * basis[k, 0]) * np.sqrt(W)
+            np.testing.assert_allclose(z[k], want, rtol=1e-5, atol=1e-5)

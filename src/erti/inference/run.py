@@ -283,7 +283,7 @@ def reconstruct(
     if samples_path is not None:
         from erti.inference.samples import write_samples
 
-        write_samples(samples_path, fine_chains, post, wedge_offset=offset)
+        write_samples(samples_path, fine_chains, post, wedge_offset=offset, state=state)
     runtime = time.perf_counter() - t_start
     notes += [
         f"wedge {int(fine_data.wedge_index[k]) + offset}: posterior means did not fit, "

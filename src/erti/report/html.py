@@ -122,6 +122,20 @@ def _facet_table(result: Reconstruction) -> str:
     return f'<div class="scroll"><table id="facet-table">{head}{"".join(rows)}</table></div>'
 
 
+def _fit_note(result: Reconstruction) -> str:
+    """One sentence on the goodness of fit: chi^2/dof overall and the worst wedges."""
+    fit = result.diagnostics.get("fit") or {}
+    per = fit.get("wedge_chi2_per_dof")
+    if "chi2_per_dof" not in fit or not per:
+        return ""
+    worst = sorted(range(len(per)), key=lambda k: -per[k])[:3]
+    names = ", ".join(f"{result.wedges[k].index} ({per[k]:.2f})" for k in worst)
+    return (
+        f" Goodness of fit: chi<sup>2</sup>/dof {fit['chi2_per_dof']:.3f} overall "
+        f"(1 = the noise alone); worst wedges {_e(names)}."
+    )
+
+
 def _figure_img(fig, alt: str) -> str:
     from erti.plotting import figure_png_bytes
 
@@ -208,7 +222,9 @@ def render_report(
         sections.append(
             '<section><h2>Fit to the data, wedge by wedge</h2><p class="note">Differenced '
             "histograms (grey, &plusmn;1 sigma band) and the reconstruction's model "
-            f"transient (red); dotted lines mark facet ranges.</p>{figs['fit']}</section>"
+            "transient with the nuisance terms (red); dotted lines mark facet ranges; the "
+            "purple strip at the foot of each panel is the normalised residual "
+            f"(&plusmn;5 sigma).{_fit_note(result)}</p>{figs['fit']}</section>"
         )
     if "measurement" in figs:
         sections.append(f"<section><h2>The measurement</h2>{figs['measurement']}</section>")
