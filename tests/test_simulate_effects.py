@@ -71,7 +71,7 @@ def test_pedestal_fraction_recovered_and_not_invented(with_effects, without_effe
 
 
 def test_visible_delay_recovered_and_absent_feature_left_out(with_effects, without_effects):
-    s = ReconstructionSettings()
+    s = ReconstructionSettings(visible_shift=True)
     _, g = prepare_level(with_effects, s)
     delays = np.array(g.nuisance.estimates["visible_shift"]["delay_s"])
     truth = DELAY_S * np.arange(delays.size) / (delays.size - 1)
@@ -83,7 +83,7 @@ def test_visible_delay_recovered_and_absent_feature_left_out(with_effects, witho
 
 
 def test_late_light_onset_at_the_ceiling(with_effects, scene):
-    _, g = prepare_level(with_effects, ReconstructionSettings())
+    _, g = prepare_level(with_effects, ReconstructionSettings(late_light=True))
     onset = g.nuisance.estimates["late_light"]["onset_m"]
     assert onset == pytest.approx(scene[0].ceiling.height_m, abs=0.05)
 
@@ -113,3 +113,29 @@ def test_reconstruction_recovers_late_light_and_fits_like_the_simulation(
     assert (
         rec_off.diagnostics["fit"]["chi2_per_dof"] > rec.diagnostics["fit"]["chi2_per_dof"] + 0.02
     )
+
+
+def test_terms_that_cannot_be_estimated_fall_back_with_a_note(without_effects):
+    """One wedge (two spots): no shared onset, no visible feature to time; the pedestal
+    is still estimated. Every term asked for, no error."""
+    two = without_effects.replace(
+        counts=without_effects.counts[10:12], spot_angles_rad=without_effects.spot_angles_rad[10:12]
+    )
+    s = ReconstructionSettings(pedestal=True, late_light=True, visible_shift=True)
+    data, g = prepare_level(two, s)
+    assert g.nuisance.names == ("pedestal",)
+    assert any(n.startswith("late light: one wedge") for n in g.nuisance.notes)
+    assert any(n.startswith("visible shift: fewer than three spots") for n in g.nuisance.notes)
+    assert data.num_nuisance == 1
+
+
+def test_synthetic_2020_file_has_no_visible_feature(data_dir):
+    """The authors' synthetic files hold no visible-side light: the visible-shift term is
+    left out with a note, the reconstruction's result carries it."""
+    from erti.io.read import read_measurement
+
+    meas = read_measurement(data_dir / "synthetic_empty_room.mat")
+    s = ReconstructionSettings(visible_shift=True, iterations=4, chains=1)
+    rec = reconstruct(meas, s, seed=0)
+    assert "visible_shift" not in rec.model["nuisance"]["terms"]
+    assert any("visible shift" in n for n in rec.diagnostics["notes"])

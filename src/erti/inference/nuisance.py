@@ -55,6 +55,10 @@ TAIL_START_M = 0.6
 #: slope over the gate (the 2020 files: 30-200; flat simulated light: < 6).
 MIN_FEATURE_SNR = 10.0
 
+#: Largest median relative deviation of the spots' amplitudes of the visible feature
+#: from the first spot's for the feature to count as visible-side light.
+MAX_FEATURE_AMPLITUDE_SPREAD = 0.3
+
 #: Bounds of the late-light radial exponent fitted at setup (Lambertian ceiling: 7).
 LATE_EXPONENT_BOUNDS = (2.0, 10.0)
 
@@ -225,11 +229,19 @@ def _visible_shift(counts, gate, bin_width_s, irf):
         return None, "visible shift: no visible-side feature stands out of the noise"
     win = slice(i0 - 40, i0 + 41)
     X = np.stack([v[win], dv[win], np.ones(81)], axis=1)
-    delays = np.zeros(S)
+    delays, amps = np.zeros(S), np.zeros(S)
     for s in range(S):
         coef = np.linalg.lstsq(X, counts[s, win].astype(float), rcond=None)[0]
-        a = coef[0]
+        amps[s] = a = coef[0]
         delays[s] = -coef[1] / a if a > 0 else 0.0
+    # visible-side light is common to every spot (its amplitude varies by ~5-15 % over a
+    # 2020 scan); a feature of the first spot that the others do not share is hidden light
+    spread = float(np.median(np.abs(amps - 1.0)))
+    if not spread < MAX_FEATURE_AMPLITUDE_SPREAD:
+        return None, (
+            "visible shift: the first spot's feature is not common to the spots "
+            f"(median |amplitude - 1| = {spread:.2f})"
+        )
     steps = np.diff(delays)  # (L,) delta_{k+1} - delta_k
     # the steps vary smoothly over the scan: trend by a running median of 5, prior std
     # the robust spread about it (floored at 0.2 ps)
@@ -240,6 +252,7 @@ def _visible_shift(counts, gate, bin_width_s, irf):
     col = np.where(gate, dv, 0.0)
     est = {
         "delay_s": [float(x) for x in delays - delays[0]],
+        "amplitude_spread": spread,
         "feature_range_m": float(_HALF_C * (i0 + 0.5) * bin_width_s),
         "step_std_s": std,
     }
