@@ -213,7 +213,7 @@ def test_samples_file_holds_the_normalised_residuals(tmp_path):
     write_samples(tmp_path / "s.h5", [], post, wedge_offset=1, state=state)
     m = _model()
     with h5py.File(tmp_path / "s.h5", "r") as f:
-        assert f.attrs["format_version"] == 2
+        assert f.attrs["format_version"] == 1  # the fit group is an optional addition
         z = f["fit/residuals"][()]
         np.testing.assert_array_equal(f["fit/wedge"][()], np.arange(L) + 1)
         assert f["fit/range_m"].shape == (T,)

@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 from erti.errors import ErtiError
+from erti.io.files import check_input_file
 from erti.measurement import Measurement
 
 __all__ = ["detect_format", "read_measurement"]
@@ -26,14 +27,11 @@ def detect_format(path: str | os.PathLike) -> str:
     Raises
     ------
     ErtiError
-        If the file is missing, a directory, unreadable, a MATLAB v7.3 file, or neither
-        format.
+        If the file is missing, a directory or anything but a regular file (a FIFO
+        would block), unreadable, a MATLAB v7.3 file, or neither format.
     """
     path = Path(path)
-    if path.is_dir():
-        raise ErtiError(f"{path}: is a directory, not a measurement file")
-    if not path.exists():
-        raise ErtiError(f"{path}: no such file")
+    check_input_file(path, "measurement file")
     try:
         with open(path, "rb") as fh:
             head = fh.read(128)
@@ -53,7 +51,9 @@ def read_measurement(path: str | os.PathLike, *, spot_span_rad: float | None = N
 
     Parameters
     ----------
-    path : path-like
+    path : path-like or str
+        A file, or a dataset name such as ``"erti2020:staircase_30s"``
+        (:func:`erti.datasets.resolve`: a checked local copy, else downloaded).
     spot_span_rad : float, optional
         Angular span (rad) of the spot arc for ``.mat`` files that store no spot
         angles (default ``0.95 pi``). Giving it for a file that stores its angles (HDF5,
@@ -68,6 +68,10 @@ def read_measurement(path: str | os.PathLike, *, spot_span_rad: float | None = N
     ErtiError
         One line naming the file and the problem.
     """
+    from erti import datasets
+
+    if datasets.is_dataset_name(path):
+        path = datasets.resolve(path)
     if detect_format(path) == "hdf5":
         if spot_span_rad is not None:
             raise ErtiError(
