@@ -76,7 +76,11 @@ def reconstruct(
         from erti.inference.samples import write_samples
 
         write_samples(
-            samples_path, summary.chains, summary.posterior, wedge_offset=prepared.wedge_offset
+            samples_path,
+            summary.chains,
+            summary.posterior,
+            wedge_offset=prepared.wedge_offset,
+            state=summary.state,
         )
     t_end = time.perf_counter()
     timing = {
