@@ -100,40 +100,49 @@ def load_records(path: Path) -> dict[tuple[str, str, int], RoomCalibration]:
 #: The interpretation of the tables, written after looking at them (kept in the script so
 #: that the page is regenerated whole; revise it when the numbers change).
 READING = [
+    "* **Which code.** These records were produced by the sampler of revision 211d0b6,",
+    "  before the sampler refactor of issue 8 was merged. Its defaults then differ from",
+    "  today's in two ways that matter here: no pedestal nuisance term (today",
+    "  `pedestal: true`) and a ceiling random-walk step of 0.02 (today 0.004); today's",
+    "  optional joint ceiling move and replica exchange are off by default and were not",
+    "  available. The table is therefore the calibration of the *previous* defaults;",
+    "  rerun the command above for today's.",
     "* **The sampler does not mix at the default budget, and that dominates everything",
-    "  else.** The ceiling's effective sample size is a few draws per room (its move has",
-    "  weight 0.005 and a 2 % step against a posterior a millimetre wide), a wedge's",
-    "  nearest range has an ESS of ~15 out of 1500 draws, and the two chains disagree",
-    "  (median worst split R-hat well above 1.1, table above). SBC then tests the spread",
-    "  of two nearly frozen chains, not the posterior: its ranks are coarse (a few kept",
-    "  draws per room), so the tests have little power per room, and the coverage of",
-    "  a wedge improves with its ESS (the mixing table).",
-    "* **Nearest range, model-consistent data**: the intervals under-cover (95 % posterior",
-    "  intervals cover well below 95 %) and the pooled ranks slope: the truth sits below",
-    "  the draws more often than above (the posterior's nearest facet tends to lie",
-    "  behind the true one). One mechanism pushes that way: a draw that lacks the",
-    "  wedge's nearest facet takes the next surface or `inf`; this study did not isolate",
-    "  how much of the slope it explains. (The range grid is not the cause: in these",
-    "  simulations the gate is open from 0.05 m.)",
-    "  The one-wedge-per-room ranks (50 independent ranks) do not detect this at this",
-    "  sample size; the pooled ranks do, but their p-values overstate independence.",
-    "* **Nearest range, simulator data**: the same picture with model mismatch added",
-    "  (corners and cylinders inside a wedge are not one plane); the coverage is about",
-    "  the same as on model-consistent data, so at this budget the mixing, not the",
-    "  physics, is the main limit.",
-    "* **Ceiling**: the posterior intervals cover near nominal on model-consistent data,",
-    "  but the negative control does not reduce that coverage: with an ESS of ~2-4 the",
-    "  ceiling interval is the distance between where the chains sat, not the",
-    "  likelihood's width, so the ceiling's calibration is **not shown** by this study",
-    "  (the *reported* 68 % interval, MAP +- std, covers far less than 68 %).",
+    "  else.** The ceiling's effective sample size is a few draws per room (median ~6;",
+    "  its move has weight 0.005 and then a 2 % step against a posterior a millimetre",
+    "  wide), a wedge's nearest range has a median ESS of ~13 out of 1500 draws, and",
+    "  the chains disagree (median worst split R-hat ~1.5). SBC then tests the spread",
+    "  of two slowly moving chains more than the posterior; its ranks are coarse (a few",
+    "  kept draws per room), so the independent one-per-room tests have little power.",
+    "  The nearest range's 95 % coverage rises from 80 % (ESS < 10) to ~90 % (ESS",
+    "  10-100); the 11 traces with ESS >= 100 cover badly (not examined).",
+    "* **Nearest range, model-consistent data**: the intervals under-cover (61 % and",
+    "  86 % for 68 % and 95 %) and the pooled ranks slope: the truth sits below the",
+    "  draws more often than above (the posterior's nearest facet tends to lie behind",
+    "  the true one). One mechanism pushes that way: a draw that lacks the wedge's",
+    "  nearest facet takes the next surface or `inf`; this study did not isolate how",
+    "  much of the slope it explains (the range grid is not the cause: in these",
+    "  simulations the gate is open from 0.05 m). The one-wedge-per-room ranks see it",
+    "  only weakly (KS p 0.025); the pooled ranks clearly, but their p-values overstate",
+    "  independence.",
+    "* **Nearest range, simulator data**: the same coverage (64 %, 86 %) despite the",
+    "  model mismatch (corners and cylinders inside a wedge are not one plane): at this",
+    "  budget the mixing, not the physics, is the main limit.",
+    "* **Ceiling**: the posterior intervals over-cover at 68 % (76 %, a humped rank",
+    "  histogram: too wide) and are near nominal at 95 % (94 % model, 88 % simulator);",
+    "  the reported MAP +- std under-covers at 68 % (60-62 %). But the negative control",
+    "  does not narrow them (86 %, 90 %): with an ESS of a few draws the ceiling interval",
+    "  is set by where the chains sat, not by the likelihood's width, so the ceiling's",
+    "  calibration is **not shown** by this study.",
     "* **Negative control**: on the nearest range it fails as it must (coverage drops by",
-    "  20-30 points, pooled ranks U-shaped), so the machinery can see over-confidence;",
-    "  on the ceiling it does not fail, for the reason above.",
-    "* **Target** (68 % and 95 % within +- 5 points over >= 50 rooms): met only where",
-    "  the verdict above says *within*; it is not met for the nearest range at the",
-    "  default settings. What would fix it is issue 8's part 1 (mixing: a joint move of",
-    "  the ceiling with the facets, tempering, more chains); this study is the check to",
-    "  rerun when that lands.",
+    "  20-23 points to 41 % and 63 %, pooled ranks U-shaped on top of the slope), so",
+    "  the machinery sees over-confidence; on the ceiling it does not fail, for the",
+    "  reason above. The simulator arm's control was stopped after 5 rooms for time.",
+    "* **Target** (68 % and 95 % within +- 5 points over >= 50 rooms): **not met** for",
+    "  the nearest range (68 %: 61-64 %; 95 %: 86 %) nor, convincingly, for the ceiling",
+    "  (68 %: 76 %; its control does not fail). What should fix it is issue 8's part 1",
+    "  (mixing: the joint ceiling move, tempering, more chains, now merged but off by",
+    "  default); this study is the check to rerun with them.",
 ]
 
 
@@ -185,10 +194,14 @@ def write_doc(
     num_rooms: int,
     elapsed_s: float,
     seed: int,
+    code_revision: str | None = None,
 ) -> None:
-    rev = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=REPO
-    ).stdout.strip()
+    rev = (
+        code_revision
+        or subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=REPO
+        ).stdout.strip()
+    )
     s = PRESETS[preset]
     lines = [
         "# Calibration of the posterior: SBC and interval coverage",
@@ -214,6 +227,19 @@ def write_doc(
             "the coverage claims below hold for these settings only."
         ),
         "",
+    ]
+    short = [
+        f"{a}, {c}: {sm.num_rooms} rooms"
+        for (a, c), sm in summaries.items()
+        if sm.num_rooms < num_rooms
+    ]
+    if short:
+        lines += [
+            "**Incomplete rows** (the run was stopped before they reached "
+            f"{num_rooms} rooms): " + "; ".join(short) + ".",
+            "",
+        ]
+    lines += [
         "## What is checked, and what SBC can promise here",
         "",
         "SBC's theorem: if the truth is drawn from the prior, the data from the likelihood,",
@@ -419,6 +445,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--preset", choices=sorted(PRESETS), default="default")
     ap.add_argument("--records", type=Path, default=Path("sbc_records.jsonl"))
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument(
+        "--code-revision",
+        help="revision that produced the records, for the page (default: git HEAD)",
+    )
     args = ap.parse_args(argv)
     settings = PRESETS[args.preset]
     records = load_records(args.records)
@@ -468,7 +498,7 @@ def main(argv: list[str] | None = None) -> None:
                 REPO / "docs" / "figures" / f"sbc_{arm}_{tag}.png",
                 args.seed,
             )
-    write_doc(summaries, records, args.preset, args.rooms, elapsed, args.seed)
+    write_doc(summaries, records, args.preset, args.rooms, elapsed, args.seed, args.code_revision)
     print(f"wrote {REPO / 'docs' / 'calibration.md'}")
 
 

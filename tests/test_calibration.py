@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-import h5py
 import numpy as np
 import pytest
 from scipy import stats
@@ -38,6 +37,7 @@ from erti.errors import ErtiError
 from erti.evaluate import ray_distances
 from erti.geometry import ray_hit_distance_m
 from erti.inference.settings import ReconstructionSettings
+from erti.io.samples import ChainSamples, write_samples_file
 from erti.simulate import Acquisition
 
 
@@ -250,18 +250,24 @@ def test_overconfident_scales_counts():
 def test_read_samples_nearest_range(tmp_path):
     # two chains, two draws each, wedges 3 and 4 (numbered as the reconstruction's)
     path = tmp_path / "s.h5"
-    with h5py.File(path, "w") as f:
-        for c, (offsets, wedge, dist, height) in enumerate(
-            [
-                ([0, 3, 4], [3, 3, 4, 4], [2.0, 1.5, 3.0, 2.5], [2.0, 1.0, 2.0, 2.0]),
-                ([0, 1, 3], [4, 3, 3], [1.0, 1.2, 0.9], [0.05, 2.0, 2.0]),
-            ]
-        ):
-            g = f.create_group(f"chain_{c}")
-            g["offsets"] = np.array(offsets)
-            g["wedge"] = np.array(wedge)
-            g["facets"] = np.column_stack([dist, height, np.ones(len(dist)), np.zeros(len(dist))])
-            g["ceiling"] = np.array([[3.0, 1.0], [3.1, 1.0]]) + c
+    chains = []
+    for c, (offsets, wedge, dist, height) in enumerate(
+        [
+            ([0, 3, 4], [3, 3, 4, 4], [2.0, 1.5, 3.0, 2.5], [2.0, 1.0, 2.0, 2.0]),
+            ([0, 1, 3], [4, 3, 3], [1.0, 1.2, 0.9], [0.05, 2.0, 2.0]),
+        ]
+    ):
+        chains.append(
+            ChainSamples(
+                offsets=np.array(offsets),
+                wedge=np.array(wedge),
+                facets=np.column_stack([dist, height, np.ones(len(dist)), np.zeros(len(dist))]),
+                log_posterior=np.zeros(2),
+                num_facets=np.diff(offsets),
+                ceiling=np.array([[3.0, 1.0], [3.1, 1.0]]) + c,
+            )
+        )
+    write_samples_file(path, chains)
     d = _read_samples(path, np.array([3, 4]), min_height_m=0.1)
     assert d.ceiling_height_m.tolist() == [[3.0, 3.1], [4.0, 4.1]]
     expected = [[[1.5, 3.0], [math.inf, 2.5]], [[math.inf, math.inf], [0.9, math.inf]]]

@@ -83,26 +83,20 @@ class PosteriorDraws(NamedTuple):
 
 
 def _read_samples(path: Path, wedge_index: np.ndarray, min_height_m: float) -> PosteriorDraws:
-    """Read the ``erti-samples`` HDF5 file (:mod:`erti.inference.samples`)."""
-    import h5py
+    """Read an ``erti-samples`` file (:func:`erti.io.samples.read_samples`)."""
+    from erti.io.samples import read_samples
 
     column = {int(w): i for i, w in enumerate(wedge_index)}
     ceilings, nearest = [], []
-    with h5py.File(path, "r") as f:
-        chains = sorted((k for k in f if k.startswith("chain_")), key=lambda k: int(k[6:]))
-        for name in chains:
-            g = f[name]
-            offsets = g["offsets"][:]
-            facets = g["facets"][:]
-            wedge = g["wedge"][:]
-            num_draws = offsets.size - 1
-            draw = np.repeat(np.arange(num_draws), np.diff(offsets))
-            keep = facets[:, 1] >= min_height_m
-            near = np.full((num_draws, wedge_index.size), np.inf)
-            cols = np.array([column[int(w)] for w in wedge[keep]], dtype=np.int64)
-            np.minimum.at(near, (draw[keep], cols), facets[keep, 0])
-            ceilings.append(g["ceiling"][:, 0])
-            nearest.append(near)
+    for ch in read_samples(path):
+        num_draws = ch.offsets.size - 1
+        draw = np.repeat(np.arange(num_draws), np.diff(ch.offsets))
+        keep = ch.facets[:, 1] >= min_height_m
+        near = np.full((num_draws, wedge_index.size), np.inf)
+        cols = np.array([column[int(w)] for w in ch.wedge[keep]], dtype=np.int64)
+        np.minimum.at(near, (draw[keep], cols), ch.facets[keep, 0])
+        ceilings.append(np.asarray(ch.ceiling)[:, 0])
+        nearest.append(near)
     n = min(c.size for c in ceilings)  # chains of one run have equal lengths
     return PosteriorDraws(
         wedge_index=np.asarray(wedge_index),
@@ -121,8 +115,8 @@ def reconstruct_with_draws(
     """Reconstruct and return the posterior draws of the tested quantities.
 
     The one adapter between this package and the reconstruction's internals: the draws
-    are today written by ``reconstruct(..., samples_path=...)`` to a temporary HDF5 file
-    and read back.
+    are written by ``reconstruct(..., samples_path=...)`` to a temporary ``erti-samples``
+    file and read back with :func:`erti.io.samples.read_samples`.
 
     Parameters
     ----------
