@@ -20,6 +20,7 @@ level setup, from the level's own data; nothing here is sampled.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -191,12 +192,15 @@ def _late_light(y, inv_var, gate, centres_m, fixed, irf):
     num = (resid[:, fit] * inv_var[:, fit]) @ col[fit]
     den = (inv_var[:, fit] * col[fit] ** 2).sum(axis=1)
     amp = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
-    # prior: the light a wedge holds beyond the plateau, per wedge by least squares;
-    # mean = their median, std = their robust spread (at least half the median)
+    # prior centred on no late light; its width is the size of the light the wedges hold
+    # beyond the plateau (hypot of the median and the robust spread of the per-wedge
+    # least-squares amplitudes). A prior mean at that median (tested) double-counts the
+    # single-bounce ceiling's own tail: on simulations without late light it reports
+    # late light, and on the 2020 files it fits worse (docs/model.md).
     median = float(np.median(amp))
-    std = max(_robust_std(amp), 0.5 * abs(median), 1e-9)
+    std = max(math.hypot(median, _robust_std(amp)), 1e-9)
     est = {"onset_m": r_on, "exponent": p, "amplitude_median": median, "prior_std": std}
-    return (col, np.full(L, median), np.full(L, std), est), None
+    return (col, np.zeros(L), np.full(L, std), est), None
 
 
 def _visible_shift(counts, gate, bin_width_s, irf):
