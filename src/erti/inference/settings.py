@@ -99,8 +99,9 @@ class ReconstructionSettings:
     late_light : bool
         A per-wedge amplitude of ceiling-like light not cut off behind walls, from the
         data's ceiling onset with the radial fall-off measured on the data. Off by
-        default: it helps four 30 s files by <= 0.015 in chi^2/dof but leads the sampler
-        to tall facets replacing low objects on two (board +0.14, mannequins +0.03).
+        default: it helps three 30 s files by <= 0.014 in chi^2/dof, hurts three (board
+        +0.10, staircase +0.03, mannequins +0.02: tall facets replace low objects) and is
+        reported on simulations without late light.
     visible_shift : bool
         The derivative of the visible-side light per wedge (the visible scene's
         per-spot delay), prior centred on the delays measured on the histograms. Off by
