@@ -1,6 +1,6 @@
 """Incremental data preparation: what the sampler needs, updated one spot at a time.
 
-The batch initialisation (:mod:`erti.inference.init`, erti-model.md section 5) prepares
+The batch initialisation (:mod:`erti.inference.init`, docs/inference.md section 1) prepares
 every wedge at once. Here the same quantities grow with the spots:
 
 * each spot's histogram is time-rebinned once, when it arrives;
@@ -324,7 +324,7 @@ class LiveData:
 
         The score of range ``r`` is the whitened correlation
         ``<f_r, y_k - c_k>_w / sqrt(<f_r, f_r>_w)`` of the data, ceiling removed, with a
-        unit wall's response ``f_r`` (erti-model.md section 5); the birth distribution is
+        unit wall's response ``f_r`` (docs/inference.md section 1); the birth distribution is
         the squared positive score on the range cells mixed with a uniform floor. As in
         the batch, the nuisance terms' prior means (``fixed``, shape (T,); estimated from
         this wedge alone if not given) are removed from the data first.
