@@ -3,7 +3,7 @@
 For each 30 s file of the 2020 data (empty_room, big_empty_room, board, mannequin,
 mannequins, staircase) this runs ``erti reconstruct`` at the default settings with seed 0
 and records the number of facets, the ceiling height, the runtime and the chains' worst
-split R-hat, and draws the plan view and the 3D scene. For staircase_30s it also draws
+rank-normalised R-hat, and draws the plan view and the 3D scene. For staircase_30s it also draws
 the fit and the measurement, overlays erti's facets on the authors' own reconstruction
 (``reference_out_staircase_30s.mat``), compares them wedge by wedge and measures the
 step heights (:mod:`erti.steps`). Then it simulates the four built-in scenes
@@ -102,7 +102,7 @@ def _reconstruct(inp: Path, out: Path, seed: int) -> tuple[Reconstruction, float
 
 
 def _max_rhat(result: Reconstruction) -> float:
-    values = [v for v in result.diagnostics.get("rhat", {}).values() if v == v]
+    values = [v for v in result.diagnostics.get("rhat", {}).values() if v is not None and v == v]
     return max(values) if values else math.nan
 
 
@@ -623,7 +623,7 @@ def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
     add("")
     add(
         "| scene | spots | wedges used | facets (p ≥ 0.9) | faint facets | ceiling (m) "
-        "| runtime (s) | max split R-hat | notes |"
+        "| runtime (s) | max R-hat | notes |"
     )
     add("|:---|---:|---:|---:|---:|---:|---:|---:|:---|")
     for name, meas, res, _wall, _p, _s in real:
@@ -649,7 +649,8 @@ def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
         f"albedo below {FAINT_ALBEDO_RATIO:g} × the file's median facet albedo (see the "
         "notes at the end). "
         "*Ceiling* is the MAP ceiling height ± the posterior standard deviation over both "
-        "chains' samples; *max split R-hat* is the worst of the split R-hat of the number "
+        "chains' samples; *max R-hat* is the worst of the rank-normalised split R-hat "
+        "(Vehtari et al. 2021) of the number "
         "of facets, the ceiling height and the log posterior across the two chains (1 means "
         "the chains agree; above ~1.1 they explored different regions, so the ± values "
         "understate the real uncertainty)."
@@ -795,7 +796,7 @@ def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
     add("")
     add(
         "| scene | facets | recovered (≤ 10 cm) | spurious | median abs. range error (cm) "
-        "| surfaces behind found | ceiling erti / truth (m) | runtime (s) | max split R-hat |"
+        "| surfaces behind found | ceiling erti / truth (m) | runtime (s) | max R-hat |"
     )
     add("|:---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, truth, res, acc, _steps, _wall, _png in sims:
@@ -846,7 +847,7 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
     bad = [(n, _max_rhat(r)) for n, _m, r, *_ in real if _max_rhat(r) > 1.1]
     if bad:
         out.append(
-            "* **The two chains often disagree.** Max split R-hat above 1.1 for "
+            "* **The two chains often disagree.** Max R-hat above 1.1 for "
             + ", ".join(f"{n} ({v:.2f})" for n, v in bad)
             + ". The chains settle in different local modes (different ceiling heights, "
             "which move rarely, and different numbers of facets), so the ± values in the "
