@@ -178,7 +178,7 @@ def markdown(table) -> list[str]:
         )
     L += [
         "",
-        "Staircase against the development truth (mean ± sd over the 4 seeds; step heights "
+        "Staircase against the development truth (mean ± sd over the seeds analysed; step heights "
         "are the median low-facet height on the wedges whose bisector first meets each "
         "step's front in the truth; in brackets: seeds whose map has a low facet there):",
         "",
