@@ -215,7 +215,7 @@ def figures(table, fig_dir: Path) -> list[str]:
         ax2.errorbar(x, chi2[:, 0], chi2[:, 1], marker="o", capsize=2, label=scene)
         ax3.errorbar(x, ceil[:, 0], ceil[:, 1], marker="o", capsize=2, label=scene)
     ax1.set(xlabel="dwell per spot (s)", ylabel="wedges agreeing with 60 s (%)",
-            title="nearest surface within 3 cm of the 60 s map")  # fmt: skip
+            title="agreement with the 60 s map (3 cm)")  # fmt: skip
     ax2.set(xlabel="dwell per spot (s)", ylabel="reduced chi²", title="goodness of fit")
     ax3.set(xlabel="dwell per spot (s)", ylabel="ceiling height (m)", title="ceiling")
     for ax in (ax1, ax2, ax3):
