@@ -119,6 +119,7 @@ def test_parquet_and_csv_agree_with_the_run_files(batch):
         assert t["ceiling_height_m"] == float(r["ceiling_height_m"]) == result.ceiling.height_m
         assert t["runtime_s"] == result.runtime_s
         assert t["reduced_chi2"] == result.diagnostics["batch"]["reduced_chi2"]
+        assert t["chi2_per_dof"] == result.diagnostics["fit"]["chi2_per_dof"]
         rhat = [v for v in result.diagnostics["rhat"].values() if v is not None]
         assert t["rhat_max"] == pytest.approx(max(rhat))
         assert json.loads(t["settings"]) == {"iterations": ITERATIONS}

@@ -40,8 +40,13 @@ class RunRecord:
         Facets with existence probability >= 0.9 (-1 on error).
     ceiling_height_m, ceiling_height_std_m : float
         Posterior mean and std of the ceiling height (m); NaN if none.
+    chi2_per_dof : float
+        The result's own goodness of fit, ``diagnostics["fit"]["chi2_per_dof"]`` (chi^2
+        per degree of freedom over the gated bins, docs/inference.md); NaN if the result
+        does not carry it.
     reduced_chi2 : float
-        Goodness of fit, :func:`erti.batch.task.reduced_chi2`.
+        Goodness of fit computed by the batch, :func:`erti.batch.task.reduced_chi2`
+        (the same for results of every erti version).
     rhat_max : float
         Chain agreement: the largest split R-hat of the result's diagnostics (NaN with
         one chain); < 1.1 good.
@@ -67,6 +72,7 @@ class RunRecord:
     num_facets_sure: int = -1
     ceiling_height_m: float = math.nan
     ceiling_height_std_m: float = math.nan
+    chi2_per_dof: float = math.nan
     reduced_chi2: float = math.nan
     rhat_max: float = math.nan
     runtime_s: float = math.nan
@@ -103,6 +109,7 @@ def record_from_result(
     batch = result.diagnostics.get("batch") or {}
     c = result.ceiling
     chi2 = batch.get("reduced_chi2")
+    own = (result.diagnostics.get("fit") or {}).get("chi2_per_dof")
     task = batch.get("task_s")
     return RunRecord(
         input=input,
@@ -115,6 +122,7 @@ def record_from_result(
         num_facets_sure=sum(1 for f in result.facets if f.existence_probability >= 0.9),
         ceiling_height_m=math.nan if c is None else c.height_m,
         ceiling_height_std_m=math.nan if c is None else c.height_std_m,
+        chi2_per_dof=float(own) if isinstance(own, (int, float)) else math.nan,
         reduced_chi2=math.nan if chi2 is None else float(chi2),
         rhat_max=_max_rhat(result),
         runtime_s=float(result.runtime_s),

@@ -70,15 +70,17 @@ def reduced_chi2(result: Reconstruction, measurement: Measurement) -> float:
     wedge difference ``m_{k+1} - m_k``, ``v = m_{k+1} + m_k`` its Skellam variance
     (erti-model.md section 2; docs/inference.md), ``g u`` the model (gain times the
     closed-form transient of the result's facets and ceiling, with its instrument
-    response). 1 means the residuals are as large as the photon noise; the model's known
-    omissions on real data (docs/results.md) push it above 1.
+    response, plus the result's nuisance terms at their posterior means when it has
+    them, :func:`erti.plotting.fit.nuisance_part`, as the fit figure draws). 1 means
+    the residuals are as large as the photon noise; the model's known omissions on real
+    data (docs/results.md) push it above 1.
 
     Returns
     -------
     float
         ``chi2_nu``, or NaN if the result carries no gain or no bin qualifies.
     """
-    from erti.plotting.fit import model_transients, wedge_signals_for
+    from erti.plotting.fit import model_transients, nuisance_part, wedge_signals_for
 
     gain = result.model.get("gain")
     if gain is None or not result.wedges:
@@ -92,7 +94,11 @@ def reduced_chi2(result: Reconstruction, measurement: Measurement) -> float:
     use = counted & (r >= float(result.model.get("min_range_m") or 0.0))[None, :]
     if not use.any():
         return float("nan")
-    resid = (y - float(gain) * u) ** 2 / var
+    expected = float(gain) * u
+    nuisance = nuisance_part(result, measurement)  # the result's nuisance terms, if any
+    if nuisance is not None and nuisance.shape == expected.shape:
+        expected = expected + nuisance
+    resid = (y - expected) ** 2 / var
     return float(resid[use].mean())
 
 
