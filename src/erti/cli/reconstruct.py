@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import signal
 import sys
+import threading
 from pathlib import Path
 
+from erti.cli._inputs import check_outputs, file_sha256, seed_type
 from erti.errors import ErtiError
 
 
@@ -28,7 +31,9 @@ def register(subparsers) -> None:
         metavar="OUT.json",
         help="result file (default: INPUT's name with .erti.json, here)",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--seed", type=seed_type, default=0, help="random seed, an integer >= 0 (default 0)"
+    )
     p.add_argument(
         "--iterations",
         type=int,
@@ -39,15 +44,27 @@ def register(subparsers) -> None:
         "--chains", type=int, default=None, help="independent chains, run in parallel (default 2)"
     )
     p.add_argument(
-        "--config", metavar="FILE", help="YAML/TOML file of settings (see docs/reconstruction.md)"
+        "--config",
+        metavar="FILE",
+        help="YAML/TOML/JSON file of settings (--print-config lists them; see docs/inference.md)",
+    )
+    p.add_argument(
+        "--preset",
+        default="default",
+        metavar="NAME",
+        help="named settings to start from: default, fast (a config file and options apply "
+        "on top; see docs/inference.md)",
     )
     p.add_argument(
         "--spot-span-rad",
         type=float,
         default=None,
-        help="angular span of the spots for files that do not store angles",
+        help="angular span (rad) of the spot arc for .mat files that do not store spot "
+        "angles (default 0.95*pi; at least 5 deg)",
     )
-    p.add_argument("--samples", metavar="OUT.h5", help="also keep the posterior samples")
+    p.add_argument(
+        "--samples", metavar="OUT.h5", help="also keep the posterior samples (erti-samples HDF5)"
+    )
     p.add_argument("--report", metavar="REPORT.html", help="also write the HTML report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
@@ -82,22 +99,57 @@ def _progress_bar(enabled: bool):
     return update, bar.close
 
 
+class _Terminated(Exception):
+    """SIGTERM arrived (raised by the handler, so that ``finally`` blocks run)."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise _Terminated
+
+
 def run(args: argparse.Namespace) -> int:
-    """Handle ``erti reconstruct``; returns the exit status."""
+    """Handle ``erti reconstruct``; returns the exit status.
+
+    SIGINT (KeyboardInterrupt, exit 130 in :func:`erti.cli.main`) and SIGTERM (exit 143)
+    stop the chain workers (:func:`erti.inference.levels.run_chains` terminates them)
+    and leave every output as it was: results are written only at the end, atomically.
+    """
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
+    try:
+        return _run(args)
+    except _Terminated:
+        print("erti: terminated", file=sys.stderr)
+        return 143
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
     from erti.inference.run import reconstruct
-    from erti.inference.settings import ReconstructionSettings, load_settings
+    from erti.inference.settings import (
+        ReconstructionSettings,
+        load_settings,
+        preset_settings,
+        records_per_chain,
+    )
     from erti.io.read import read_measurement
 
     if args.print_config:
         import yaml
 
-        print("# erti reconstruct settings (defaults); see docs/inference.md and")
+        print(f"# erti reconstruct settings (preset {args.preset}); see docs/inference.md and")
         print("# erti.inference.settings.ReconstructionSettings for what each one means")
-        print(yaml.safe_dump(ReconstructionSettings().to_dict(), sort_keys=False), end="")
+        print(yaml.safe_dump(preset_settings(args.preset).to_dict(), sort_keys=False), end="")
         return 0
     if args.input is None:
         raise ErtiError("reconstruct: give an INPUT measurement file (.mat or .h5)")
-    settings = load_settings(args.config) if args.config else ReconstructionSettings()
+    settings = (
+        load_settings(args.config, preset=args.preset)
+        if args.config
+        else preset_settings(args.preset)
+    )
     changes = {}
     if args.iterations is not None:
         changes["iterations"] = args.iterations
@@ -107,12 +159,26 @@ def run(args: argparse.Namespace) -> int:
         settings = ReconstructionSettings.from_mapping(
             {**settings.to_dict(), **changes}, source="command line"
         )
+    if records_per_chain(settings) < 4:
+        raise ErtiError(
+            f"reconstruct: {records_per_chain(settings)} posterior samples per chain are too "
+            "few to estimate the effective sample size (need 4; raise iterations or lower "
+            "thin or burn_in_fraction)"
+        )
     output = Path(args.output) if args.output else Path(Path(args.input).stem + ".erti.json")
-    for path in (output, args.samples, args.report):
-        if path is not None and not Path(path).parent.resolve().is_dir():
-            raise ErtiError(f"{path}: output folder {Path(path).parent} does not exist")
+    check_outputs(
+        {"-o": output, "--samples": args.samples, "--report": args.report},
+        inputs=[args.input, args.config],
+    )
 
     meas = read_measurement(args.input, spot_span_rad=args.spot_span_rad)
+    from erti.limits import check_memory, reconstruction_memory_bytes
+
+    check_memory(
+        reconstruction_memory_bytes(meas, settings),
+        "reconstructing it with these settings (range grid, templates, samples)",
+        str(args.input),
+    )
     update, close = _progress_bar(not args.quiet and sys.stderr.isatty())
     try:
         result = reconstruct(
@@ -120,7 +186,11 @@ def run(args: argparse.Namespace) -> int:
         )
     finally:
         close()
-    result = dataclasses.replace(result, input=Path(args.input).name)
+    result = dataclasses.replace(
+        result,
+        input=str(Path(args.input).resolve()),
+        input_sha256=file_sha256(args.input),
+    )
     result.save_json(output)
     if args.report:
         from erti.report import write_report
@@ -133,9 +203,11 @@ def run(args: argparse.Namespace) -> int:
 def _summary(result, output: Path, args) -> None:
     c = result.ceiling
     rhat = result.diagnostics.get("rhat", {})
-    worst = max((v for v in rhat.values() if v == v), default=float("nan"))
+    worst = max((v for v in rhat.values() if v is not None and v == v), default=float("nan"))
+    ess = result.diagnostics.get("ess_bulk", {})
+    least = min((v for v in ess.values() if v is not None and v == v), default=float("nan"))
     sure = sum(1 for f in result.facets if f.existence_probability >= 0.9)
-    print(f"input:    {result.input}  ({len(result.wedges)} wedges)")
+    print(f"input:    {args.input}  ({len(result.wedges)} wedges)")
     print(f"facets:   {len(result.facets)} ({sure} with existence probability >= 0.9)")
     if c is not None:
         print(f"ceiling:  {c.height_m:.2f} +- {c.height_std_m:.2f} m, albedo {c.albedo:.2f}")
@@ -143,8 +215,13 @@ def _summary(result, output: Path, args) -> None:
         f"runtime:  {result.runtime_s:.1f} s, {result.settings.get('chains')} chains x "
         f"{result.settings.get('iterations')} moves per wedge per level"
     )
-    agree = "good" if worst < 1.1 else ("fair" if worst < 1.3 else "poor")
-    print(f"chains:   max split R-hat {worst:.2f} ({agree} agreement)")
+    agree = "good" if worst <= 1.05 else ("fair" if worst < 1.3 else "poor")
+    fit = result.diagnostics.get("fit", {})
+    chi2 = f"; fit chi2/dof {fit['chi2_per_dof']:.3f}" if "chi2_per_dof" in fit else ""
+    print(
+        f"chains:   max R-hat {worst:.2f} ({agree} agreement), min bulk ESS {least:.0f} "
+        f"(facet count, ceiling, log posterior; rank-normalised, Vehtari et al. 2021){chi2}"
+    )
     print(f"output:   {output}")
     if args.samples:
         print(f"samples:  {args.samples}")

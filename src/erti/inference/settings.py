@@ -10,19 +10,38 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from erti.errors import ErtiError
+from erti.limits import short_repr
 
-__all__ = ["ReconstructionSettings", "load_settings"]
+__all__ = [
+    "MAX_CHAINS",
+    "MAX_RUNGS",
+    "PRESETS",
+    "ReconstructionSettings",
+    "load_settings",
+    "preset_settings",
+]
+
+#: Largest ``chains`` accepted.
+MAX_CHAINS = 64
+#: Largest ``tempering_rungs`` accepted.
+MAX_RUNGS = 16
+
+#: Bounds on the sampler's budget and the range grid (docs/limits.md): beyond them a
+#: run would take days or the range grid would not fit in memory.
+MAX_ITERATIONS = 10_000_000
+MIN_RANGE_STEP_M = 1e-4
+MAX_RANGE_M = 1000.0
+MAX_WIDTH_FACTOR = 10.0
 
 
 @dataclass(frozen=True)
 class ReconstructionSettings:
-    """All hyperparameters of erti's reconstruction (erti-model.md sections 4 and 5).
+    """All hyperparameters of erti's reconstruction (docs/inference.md, sections 3 and 6).
 
     Sampler
     -------
@@ -36,10 +55,18 @@ class ReconstructionSettings:
     levels : int
         Resolution levels: 2 = coarse (adjacent spot pairs summed) then fine; 1 = fine only.
     move_weights : dict
-        Relative frequency of each move class: ``birth_death``, ``dilate_erode``,
-        ``shift``, ``mark``, ``ceiling``.
+        Relative frequency of each registered move (:data:`erti.inference.moves.MOVES`):
+        ``birth_death``, ``dilate_erode``, ``shift``, ``mark``, ``ceiling``,
+        ``ceiling_joint``; moves are listed in this order.
     thin : int
         Keep one posterior sample every ``thin * num_wedges`` moves after burn-in.
+    tempering_rungs : int
+        Replicas per chain in replica exchange (:mod:`erti.inference.tempering`);
+        1 = no tempering. Each replica runs every move (cost ``rungs`` x).
+    tempering_max_temperature : float
+        Temperature of the hottest replica (geometric ladder from 1).
+    tempering_swap_every : int
+        Moves per wedge between swap rounds of adjacent replicas.
 
     Data and model
     --------------
@@ -63,7 +90,23 @@ class ReconstructionSettings:
     drop_corrupted_first_wedge : bool
         Detect a first difference corrupted by the wall edge and leave it out.
 
-    Prior (marked point process, erti-model.md section 4)
+    Nuisance terms (docs/model.md, "Nuisance terms"; linear, marginalised analytically)
+    ---------------------------------------------------------------------------------
+    pedestal : bool
+        A flat level per wedge (times the gate efficiency), prior tied to the wedge's
+        mean difference by the fraction measured in the pre-hidden window. On by default:
+        chi^2/dof falls on all six 2020 30 s files (docs/model.md).
+    late_light : bool
+        A per-wedge amplitude of ceiling-like light not cut off behind walls, from the
+        data's ceiling onset with the radial fall-off measured on the data. Off by
+        default: it helps four 30 s files by <= 0.015 in chi^2/dof but leads the sampler
+        to tall facets replacing low objects on two (board +0.14, mannequins +0.03).
+    visible_shift : bool
+        The derivative of the visible-side light per wedge (the visible scene's
+        per-spot delay), prior centred on the delays measured on the histograms. Off by
+        default: it changes chi^2/dof by < 0.001 where measured.
+
+    Prior (marked point process, docs/inference.md section 3)
     ------------------------------------------------------
     facets_per_wedge : float
         Poisson reference intensity, as expected facets per wedge; the total reference
@@ -102,13 +145,15 @@ class ReconstructionSettings:
         Half width of the uniform range offset of a dilate move from its parent (m).
     mark_step_std : float
         Random-walk std of a mark move in transformed units (log albedo, log height, o).
+    mark_flip_probability : float
+        Probability that a mark move flips the orientation's sign instead of a step.
     ceiling_step_std : float
         Random-walk std of log ceiling height and log albedo.
     candidate_floor : float
         Weight of the uniform part of the birth-range distribution (the rest follows
         the matched filter), keeping every range reachable.
 
-    Post-processing (erti-model.md section 5)
+    Post-processing (docs/inference.md section 6)
     -----------------------------------------
     min_height_m : float
         Facets shorter than this are removed.
@@ -133,9 +178,13 @@ class ReconstructionSettings:
             "shift": 0.25,
             "mark": 0.395,
             "ceiling": 0.005,
+            "ceiling_joint": 0.0,
         }
     )
     thin: int = 2
+    tempering_rungs: int = 1
+    tempering_max_temperature: float = 10.0
+    tempering_swap_every: int = 1
 
     time_rebin: int = 4
     range_step_m: float | None = None
@@ -145,6 +194,10 @@ class ReconstructionSettings:
     irf_fwhm_s: float | None = 1.0e-10
     likelihood: str = "gaussian"
     drop_corrupted_first_wedge: bool = True
+
+    pedestal: bool = True
+    late_light: bool = False
+    visible_shift: bool = False
 
     facets_per_wedge: float = 1.0
     area_interaction: float = 2.0
@@ -168,7 +221,8 @@ class ReconstructionSettings:
     shift_std_m: float = 0.02
     dilate_offset_m: float = 0.15
     mark_step_std: float = 0.15
-    ceiling_step_std: float = 0.02
+    mark_flip_probability: float = 0.1
+    ceiling_step_std: float = 0.004
     candidate_floor: float = 0.05
 
     min_height_m: float = 0.1
@@ -184,26 +238,83 @@ class ReconstructionSettings:
 
         def need(ok: bool, key: str, what: str) -> None:
             if not ok:
-                raise ErtiError(f"{source}: {key} must be {what}, got {getattr(self, key)!r}")
+                raise ErtiError(
+                    f"{source}: {key} must be {what}, got {short_repr(getattr(self, key))}"
+                )
 
-        need(
-            isinstance(self.iterations, int) and self.iterations >= 2,
-            "iterations",
-            "an integer >= 2",
-        )
+        def number(key: str, allow_none: bool = False) -> bool:
+            value = getattr(self, key)
+            if value is None and allow_none:
+                return False
+            need(
+                not isinstance(value, bool)
+                and isinstance(value, (int, float))
+                and math.isfinite(value),
+                key,
+                "a finite number" + (" or null" if allow_none else ""),
+            )
+            return True
+
+        def integer(key: str, low: int, high: int) -> None:
+            value = getattr(self, key)
+            need(
+                isinstance(value, int) and not isinstance(value, bool) and low <= value <= high,
+                key,
+                f"an integer in [{low}, {high}]",
+            )
+
+        integer("iterations", 2, MAX_ITERATIONS)
+        number("burn_in_fraction")
         need(0 <= self.burn_in_fraction < 1, "burn_in_fraction", "in [0, 1)")
-        need(isinstance(self.chains, int) and self.chains >= 1, "chains", "an integer >= 1")
-        need(self.levels in (1, 2), "levels", "1 or 2")
-        need(isinstance(self.thin, int) and self.thin >= 1, "thin", "an integer >= 1")
+        integer("chains", 1, MAX_CHAINS)
+        need(self.levels in (1, 2) and not isinstance(self.levels, bool), "levels", "1 or 2")
+        integer("thin", 1, max(1, self.iterations))
+        integer("time_rebin", 1, 1024)
+        if number("range_step_m", allow_none=True):
+            need(
+                MIN_RANGE_STEP_M <= self.range_step_m <= 1.0,
+                "range_step_m",
+                f"in [{MIN_RANGE_STEP_M:g}, 1] m or null",
+            )
+        if number("min_range_m", allow_none=True):
+            need(
+                0 <= self.min_range_m < MAX_RANGE_M,
+                "min_range_m",
+                f"in [0, {MAX_RANGE_M:g}) m or null",
+            )
+        if number("max_range_m", allow_none=True):
+            need(
+                0 < self.max_range_m <= MAX_RANGE_M,
+                "max_range_m",
+                f"in (0, {MAX_RANGE_M:g}] m or null",
+            )
+            if self.min_range_m is not None:
+                need(
+                    self.max_range_m > self.min_range_m,
+                    "max_range_m",
+                    f"greater than min_range_m ({self.min_range_m})",
+                )
+        number("width_factor")
         need(
-            isinstance(self.time_rebin, int) and self.time_rebin >= 1,
-            "time_rebin",
-            "an integer >= 1",
+            0 < self.width_factor <= MAX_WIDTH_FACTOR,
+            "width_factor",
+            f"in (0, {MAX_WIDTH_FACTOR:g}]",
         )
-        need(self.range_step_m is None or self.range_step_m > 0, "range_step_m", "> 0 or null")
-        need(self.width_factor > 0, "width_factor", "> 0")
-        need(self.irf_fwhm_s is None or self.irf_fwhm_s >= 0, "irf_fwhm_s", ">= 0 or null")
+        if number("irf_fwhm_s", allow_none=True):
+            need(0 <= self.irf_fwhm_s <= 1e-8, "irf_fwhm_s", "in [0, 1e-8] s or null")
+        integer("tempering_rungs", 1, MAX_RUNGS)
+        need(
+            isinstance(self.tempering_max_temperature, (int, float))
+            and not isinstance(self.tempering_max_temperature, bool)
+            and math.isfinite(self.tempering_max_temperature)
+            and self.tempering_max_temperature >= 1,
+            "tempering_max_temperature",
+            "a number >= 1",
+        )
+        integer("tempering_swap_every", 1, MAX_ITERATIONS)
         need(self.likelihood in ("gaussian", "skellam"), "likelihood", "'gaussian' or 'skellam'")
+        for key in ("drop_corrupted_first_wedge", "pedestal", "late_light", "visible_shift"):
+            need(isinstance(getattr(self, key), bool), key, "true or false")
         for key in (
             "facets_per_wedge",
             "box_half_range_m",
@@ -232,20 +343,43 @@ class ReconstructionSettings:
                 key,
                 "a positive number",
             )
+        for key in (
+            "area_interaction",
+            "orientation_max_rad",
+            "candidate_floor",
+            "min_height_m",
+            "min_delta_loglik",
+            "log_albedo_mean",
+            "log_height_mean",
+        ):
+            number(key)
         need(self.area_interaction >= 0, "area_interaction", ">= 0")
         need(0 < self.orientation_max_rad < math.pi / 2, "orientation_max_rad", "in (0, pi/2)")
         need(0 < self.candidate_floor <= 1, "candidate_floor", "in (0, 1]")
         need(self.min_height_m >= 0, "min_height_m", ">= 0")
+        need(self.min_delta_loglik >= 0, "min_delta_loglik", ">= 0")
+        number("mark_flip_probability")
+        need(0 <= self.mark_flip_probability <= 1, "mark_flip_probability", "in [0, 1]")
         if not isinstance(self.move_weights, dict):
             raise ErtiError(f"{source}: move_weights must be a mapping")
-        allowed = {"birth_death", "dilate_erode", "shift", "mark", "ceiling"}
+        from erti.inference.moves import MOVES  # the registry of moves
+
+        allowed = set(MOVES)
         for key, value in self.move_weights.items():
             if key not in allowed:
                 raise ErtiError(
                     f"{source}: unknown key move_weights.{key} (allowed: {sorted(allowed)})"
                 )
-            if not isinstance(value, (int, float)) or not value >= 0:
-                raise ErtiError(f"{source}: move_weights.{key} must be >= 0, got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+                or not value >= 0
+            ):
+                raise ErtiError(
+                    f"{source}: move_weights.{key} must be a finite number >= 0, "
+                    f"got {short_repr(value)}"
+                )
         if sum(self.move_weights.values()) <= 0:
             raise ErtiError(f"{source}: move_weights must not all be zero")
 
@@ -265,7 +399,7 @@ class ReconstructionSettings:
         defaults = cls()
         for key, value in d.items():
             if key not in known:
-                raise ErtiError(f"{source}: unknown setting {key!r}")
+                raise ErtiError(f"{source}: unknown setting {short_repr(key)}")
             default = getattr(defaults, key)
             if key == "move_weights":
                 if not isinstance(value, dict):
@@ -275,19 +409,26 @@ class ReconstructionSettings:
                 value = merged
             elif isinstance(default, bool):
                 if not isinstance(value, bool):
-                    raise ErtiError(f"{source}: {key} must be true or false, got {value!r}")
+                    raise ErtiError(
+                        f"{source}: {key} must be true or false, got {short_repr(value)}"
+                    )
             elif isinstance(default, int) and not isinstance(default, bool):
                 if isinstance(value, bool) or not isinstance(value, int):
-                    raise ErtiError(f"{source}: {key} must be an integer, got {value!r}")
+                    raise ErtiError(f"{source}: {key} must be an integer, got {short_repr(value)}")
             elif isinstance(default, float) or (default is None and key != "likelihood"):
                 if value is not None and (
                     isinstance(value, bool) or not isinstance(value, (int, float))
                 ):
-                    raise ErtiError(f"{source}: {key} must be a number, got {value!r}")
+                    raise ErtiError(f"{source}: {key} must be a number, got {short_repr(value)}")
                 if value is not None:
-                    value = float(value)
+                    try:
+                        value = float(value)
+                    except OverflowError:
+                        raise ErtiError(
+                            f"{source}: {key} must be a finite number, got {short_repr(value)}"
+                        ) from None
             elif isinstance(default, str) and not isinstance(value, str):
-                raise ErtiError(f"{source}: {key} must be a string, got {value!r}")
+                raise ErtiError(f"{source}: {key} must be a string, got {short_repr(value)}")
             kwargs[key] = value
         try:
             settings = dataclasses.replace(defaults, **kwargs) if kwargs else defaults
@@ -304,31 +445,67 @@ class ReconstructionSettings:
         return dataclasses.asdict(self)
 
 
-def load_settings(path: str | os.PathLike) -> ReconstructionSettings:
+def load_settings(path: str | os.PathLike, *, preset: str = "default") -> ReconstructionSettings:
     """Read settings from a YAML (``.yaml``/``.yml``) or TOML (``.toml``) file.
+
+    The file's keys change the settings of ``preset`` (:data:`PRESETS`).
 
     Raises
     ------
     ErtiError
         Missing file, malformed file, unknown key or impossible value.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ErtiError(f"{path}: no such config file")
-    text = path.read_text(encoding="utf-8", errors="replace")
-    if path.suffix.lower() == ".toml":
-        try:
-            d = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ErtiError(f"{path}: malformed TOML ({exc})") from None
-    elif path.suffix.lower() in (".yaml", ".yml", ".json"):
-        import yaml
+    from erti.io.files import read_text
+    from erti.io.structured import parse_json, parse_toml, parse_yaml
 
-        try:
-            d = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            first = str(exc).splitlines()[0] if str(exc) else "parse error"
-            raise ErtiError(f"{path}: malformed YAML ({first})") from None
-    else:
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".yaml", ".yml", ".json", ".toml"):
         raise ErtiError(f"{path}: config must be .yaml, .yml, .json or .toml")
-    return ReconstructionSettings.from_mapping(d, source=str(path))
+    text = read_text(path, "config file")
+    if suffix == ".toml":
+        d = parse_toml(text, str(path))
+    elif suffix == ".json":
+        d = parse_json(text, str(path))
+    else:
+        d = parse_yaml(text, str(path))
+    if d is not None and not isinstance(d, dict):
+        raise ErtiError(f"{path}: settings must be a mapping of key: value")
+    return preset_settings(preset, d, source=str(path))
+
+
+#: Named settings (``erti reconstruct --preset NAME``): changes from the defaults.
+#: ``default`` is the defaults; ``fast`` runs 500 instead of 3000 moves per wedge per
+#: level (both levels kept); their speed and quality are measured in docs/inference.md.
+PRESETS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "fast": {"iterations": 500},
+}
+
+
+def preset_settings(
+    name: str, changes: dict[str, Any] | None = None, *, source: str | None = None
+) -> ReconstructionSettings:
+    """The settings of preset ``name`` (:data:`PRESETS`), with ``changes`` on top.
+
+    ``source`` names the changes' origin in error messages.
+
+    Raises
+    ------
+    ErtiError
+        Unknown preset, or an impossible change.
+    """
+    if name not in PRESETS:
+        raise ErtiError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
+    changes = dict(changes or {})
+    merged = {**PRESETS[name], **changes}
+    if "move_weights" in PRESETS[name] and isinstance(changes.get("move_weights"), dict):
+        merged["move_weights"] = {**PRESETS[name]["move_weights"], **changes["move_weights"]}
+    return ReconstructionSettings.from_mapping(merged, source=source or f"preset {name}")
+
+
+def records_per_chain(s: ReconstructionSettings) -> int:
+    """Posterior samples each chain records at the last level (independent of the number
+    of wedges): ``floor((iterations - burn-in) / thin)``, per wedge of moves."""
+    burn = math.floor(s.burn_in_fraction * s.iterations)
+    return max(s.iterations - burn, 0) // s.thin
