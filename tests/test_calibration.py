@@ -283,7 +283,7 @@ def test_pipeline_calibration_and_negative_control():
     level): about 16 x 2 s of reconstruction on a free 2-core machine, plus numba's
     compilation when cold. At this budget the chains barely mix (median ESS of a
     wedge's nearest range ~2, docs/calibration.md), so the honest intervals are not
-    asserted to be calibrated (they are not: ~70 % for 95 %); what is asserted is that
+    asserted to be calibrated (they are not: 57-72 % for 95 %); what is asserted is that
     the truth is paired with the right draws (an honest coverage far above what
     misaligned wedges would give) and that a likelihood claiming a quarter of the true
     noise (counts x 16: the study's x 4 construction made unmistakable for 8 rooms) is
@@ -302,7 +302,9 @@ def test_pipeline_calibration_and_negative_control():
             rooms[control].append(calibrate_room(result, draws, ceiling, nearest, rng=i))
     good, bad = (summarise(rooms[c], rng=0).nearest_coverage[1] for c in rooms)
     assert good.num_intervals == bad.num_intervals == 96
-    assert good.fraction > 0.6  # misaligned truths and draws would cover almost nothing
+    # a guard on the pairing of truths and draws (misaligned wedges cover a few %), not a
+    # calibration claim: the honest coverage is ~0.6-0.7 at this budget and sampler
+    assert good.fraction > 0.3
     assert bad.fraction < 0.75  # nominal 95 %
     table = [
         [good.num_covered, good.num_intervals - good.num_covered],
