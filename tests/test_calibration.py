@@ -282,7 +282,7 @@ def test_pipeline_calibration_and_negative_control():
     Reduced settings (8 rooms, 13 spots = 12 wedges, 10 s dwell, 1000 moves per wedge per
     level): about 16 x 2 s of reconstruction on a free 2-core machine, plus numba's
     compilation when cold. At this budget the chains barely mix (median ESS of a
-    wedge's nearest range ~2, docs/calibration.md), so the honest intervals are not
+    wedge's nearest range ~2, measured when writing this test), so the honest intervals are not
     asserted to be calibrated (they are not: 57-72 % for 95 %); what is asserted is that
     the truth is paired with the right draws (an honest coverage far above what
     misaligned wedges would give) and that a likelihood claiming a quarter of the true
