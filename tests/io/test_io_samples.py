@@ -36,6 +36,24 @@ def test_round_trip(tmp_path):
         assert f.attrs["format"] == "erti-samples" and f.attrs["format_version"] == 1
 
 
+def test_members_other_than_chains_are_not_read_as_chains(tmp_path):
+    # a reconstruction's samples file also holds a ``fit`` group (normalised residuals)
+    chains = [_chain(3), _chain(4)]
+    write_samples_file(tmp_path / "s.h5", chains)
+    with h5py.File(tmp_path / "s.h5", "a") as f:
+        f.create_group("fit").create_dataset("residuals", data=np.zeros((2, 5)))
+    back = read_samples(tmp_path / "s.h5")
+    assert [len(c.log_posterior) for c in back] == [3, 4]
+
+
+def test_a_missing_chain_is_refused(tmp_path):
+    write_samples_file(tmp_path / "s.h5", [_chain(3), _chain(4), _chain(2)])
+    with h5py.File(tmp_path / "s.h5", "a") as f:
+        del f["chain_1"]
+    with pytest.raises(ErtiError, match="missing group chain_1"):
+        read_samples(tmp_path / "s.h5")
+
+
 def test_inconsistent_offsets_are_refused(tmp_path):
     write_samples_file(tmp_path / "s.h5", [_chain(4)])
     with h5py.File(tmp_path / "s.h5", "a") as f:

@@ -95,7 +95,10 @@ def read_samples(path: str | os.PathLike) -> list[ChainSamples]:
             if int(version.reshape(())) != FORMAT_VERSION:
                 raise ErtiError(f"{path}: samples format version {version} is not supported")
             chains = []
-            for c in range(len(f)):
+            # the chains are chain_0 .. chain_{n-1}; other members (the optional ``fit``
+            # group of normalised residuals) are not chains
+            num_chains = sum(1 for key in f if key.startswith("chain_"))
+            for c in range(num_chains):
                 name = f"chain_{c}"
                 if name not in f or not isinstance(f[name], h5py.Group):
                     raise ErtiError(f"{path}: missing group {name}")
