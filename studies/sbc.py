@@ -427,10 +427,10 @@ def write_doc(
         "* the room generator keeps its clearances and its truncated Gamma ceiling (KS);",
         "  the facet form crosses each bisector where erti.evaluate's ray casting finds the",
         "  true surfaces; the HDF5 adapter's nearest ranges on a hand-written file;",
-        "* slow: the whole pipeline on 8 small rooms (12 wedges, 1000 moves per wedge per",
-        "  level), honest and with counts x 16; the control's 95 % coverage must fall below",
-        "  75 % and clearly below the honest one (Fisher p < 1e-3). About 16 x 2 s of",
-        "  reconstruction on a free 2-core machine plus numba compilation when cold.",
+        "* slow: the whole pipeline on 24 small rooms (12 wedges, 1000 moves per wedge",
+        "  per level), honest and with counts x 16; the control's 95 % coverage must fall",
+        "  below 75 % and clearly below the honest one (Fisher p < 1e-3). About 40 s warm",
+        "  on 2 cores, plus numba compilation when cold.",
         "",
     ]
     path = REPO / "docs" / "calibration.md"
