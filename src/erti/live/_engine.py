@@ -88,8 +88,9 @@ def make_state(
 
 
 def _moves(post: Posterior, s: ReconstructionSettings, with_ceiling: bool):
-    if not with_ceiling and s.move_weights.get("ceiling", 0) > 0:
-        s = s.replace(move_weights={**s.move_weights, "ceiling": 0.0})
+    ceiling_moves = [n for n, w in s.move_weights.items() if n.startswith("ceiling") and w > 0]
+    if not with_ceiling and ceiling_moves:  # every move that changes the ceiling
+        s = s.replace(move_weights={**s.move_weights, **dict.fromkeys(ceiling_moves, 0.0)})
     return build_moves(post, s)
 
 
