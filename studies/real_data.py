@@ -101,6 +101,20 @@ def _reconstruct(inp: Path, out: Path, seed: int) -> tuple[Reconstruction, float
     return _load(out), wall
 
 
+#: The studies on real data that other scripts write, linked from the end of results.md.
+OTHER_STUDIES = """## Other studies on the real data
+
+* **Dwell time** (24 files x seeds, run through `erti batch`): [dwell.md](dwell.md),
+  `python studies/dwell_study.py`.
+* **Live reconstruction and adaptive dwell** (the six 60 s scenes, thinned binomially):
+  [live.md](live.md), `python benchmarks/live.py` and `python studies/adaptive_dwell.py`.
+* **Calibration of the reported intervals** (simulation-based calibration on random
+  rooms): [calibration.md](calibration.md), `python studies/sbc.py --rooms 50`.
+* **What interreflections add** (multi-bounce renders beside the real data's late light
+  and pedestal): [multibounce.md](multibounce.md), `python studies/multibounce.py`.
+"""
+
+
 def _max_rhat(result: Reconstruction) -> float:
     values = [v for v in result.diagnostics.get("rhat", {}).values() if v is not None and v == v]
     return max(values) if values else math.nan
@@ -568,7 +582,7 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
     terms = _terms_section(_terms_runs(data_dir, work_dir, seed), ref, truth)
     total = time.perf_counter() - t_start
     text = _page(real, stair, ref, sims, (fit_png, detail_png, meas_png, overlay_png), total, seed)
-    text = text.rstrip("\n") + "\n\n" + "\n".join(terms) + "\n"
+    text = text.rstrip("\n") + "\n\n" + "\n".join(terms) + "\n\n" + OTHER_STUDIES
     with atomic_path(docs_dir / "results.md") as tmp:
         tmp.write_text(text, encoding="utf-8")
     summary = {
