@@ -507,3 +507,14 @@ def test_signal_stops_the_workers_and_keeps_the_outputs(box_file, tmp_path, sig,
     assert not any(_alive(w) for w in workers)
     assert out.read_bytes() == PRECIOUS
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
+
+
+def test_dataset_name_gives_a_plain_default_output_name(data_dir, tmp_path, monkeypatch):
+    # ``erti reconstruct erti2020:NAME`` without -o writes NAME.erti.json (no colon in it)
+    monkeypatch.setenv("ERTI_DATA", str(data_dir))
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = _run(
+        ["reconstruct", "erti2020:staircase_10s", "--iterations", "16", "--chains", "1", "--quiet"]
+    )
+    assert rc == 0, err
+    assert [p.name for p in tmp_path.iterdir()] == ["staircase_10s.erti.json"]

@@ -165,7 +165,12 @@ def _run(args: argparse.Namespace) -> int:
             "few to estimate the effective sample size (need 4; raise iterations or lower "
             "thin or burn_in_fraction)"
         )
-    output = Path(args.output) if args.output else Path(Path(args.input).stem + ".erti.json")
+    from erti.datasets import is_dataset_name
+
+    # a dataset name ``erti2020:staircase_30s`` gives ``staircase_30s.erti.json``
+    name = str(args.input)
+    stem = name.split(":", 1)[1] if is_dataset_name(name) else Path(name).stem
+    output = Path(args.output) if args.output else Path(stem + ".erti.json")
     check_outputs(
         {"-o": output, "--samples": args.samples, "--report": args.report},
         inputs=[args.input, args.config],
@@ -186,10 +191,14 @@ def _run(args: argparse.Namespace) -> int:
         )
     finally:
         close()
+    from erti.datasets import is_dataset_name, resolve
+
+    # a dataset name (erti2020:NAME) was read from its local file: record that file
+    source = resolve(args.input) if is_dataset_name(args.input) else Path(args.input)
     result = dataclasses.replace(
         result,
-        input=str(Path(args.input).resolve()),
-        input_sha256=file_sha256(args.input),
+        input=str(source.resolve()),
+        input_sha256=file_sha256(source),
     )
     result.save_json(output)
     if args.report:
