@@ -200,16 +200,7 @@ class Walker:
         for _ in range(num_moves):
             self._python_step()
             if track:
-                track_map(
-                    self.F,
-                    self.n,
-                    self.loglik,
-                    self.scalars,
-                    self.map_F,
-                    self.map_n,
-                    self.map_loglik,
-                    self.map_scalars,
-                )
+                self.track()
 
     def _python_step(self) -> None:
         rng = self.rng
