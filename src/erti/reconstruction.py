@@ -212,6 +212,18 @@ class Reconstruction:
     timing: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
+    def detected_ceiling(self) -> CeilingEstimate | None:
+        """The ceiling if the data hold its light, else ``None``.
+
+        ``diagnostics["ceiling_detected"]`` is false when removing the ceiling's light
+        changes the log-likelihood by less than ``min_delta_loglik`` (an empty scene):
+        its height is then not determined, and figures leave it out.
+        """
+        if self.diagnostics.get("ceiling_detected", True) is False:
+            return None
+        return self.ceiling
+
+    @property
     def model_info(self) -> ModelInfo:
         """``model`` as a typed record."""
         return ModelInfo.from_dict(self.model)

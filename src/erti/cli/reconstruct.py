@@ -219,7 +219,10 @@ def _summary(result, output: Path, args) -> None:
     print(f"input:    {args.input}  ({len(result.wedges)} wedges)")
     print(f"facets:   {len(result.facets)} ({sure} with existence probability >= 0.9)")
     if c is not None:
-        print(f"ceiling:  {c.height_m:.2f} +- {c.height_std_m:.2f} m, albedo {c.albedo:.2f}")
+        if result.diagnostics.get("ceiling_detected", True):
+            print(f"ceiling:  {c.height_m:.2f} +- {c.height_std_m:.2f} m, albedo {c.albedo:.2f}")
+        else:
+            print("ceiling:  none detected (no ceiling light in the data)")
     print(
         f"runtime:  {result.runtime_s:.1f} s, {result.settings.get('chains')} chains x "
         f"{result.settings.get('iterations')} moves per wedge per level"

@@ -115,6 +115,23 @@ def _summarise_fine_level(
     return FineLevelSummary(post, chains, best, state, stats, fallback)
 
 
+def ceiling_support(post: Posterior, state: State) -> float:
+    """Log-likelihood the ceiling's light adds to the MAP state.
+
+    ``sum_k [log L_k(state) - log L_k(state with ceiling albedo 0)]``: the facets keep
+    their heights (capped at the same ceiling height), only the ceiling's light is
+    removed. Below ``min_delta_loglik`` the data hold no ceiling light, the test that
+    removes a facet whose removal barely changes the likelihood (docs/inference.md,
+    section 6), applied to the ceiling.
+    """
+    h = float(state.ceiling_height_m)
+    without = sum(
+        post.wedge_loglik(k, state.F[k, : int(state.n[k])], h, 0.0)
+        for k in range(post.data.num_wedges)
+    )
+    return float(np.sum(state.loglik) - without)
+
+
 def assemble(
     measurement: Measurement,
     prepared: PreparedLevels,
@@ -196,6 +213,7 @@ def assemble(
             a[0] += acc
             a[1] += tot
     fit = post.fit_statistics(state)  # goodness of fit, nuisance terms at posterior mean
+    ceiling_delta = ceiling_support(post, state)
     nuisance = prepared.levels[-1][1].nuisance
     irf_fwhm = s.irf_fwhm_s if measurement.irf is None and s.irf_fwhm_s else None
     settings = s.to_dict()
@@ -225,8 +243,18 @@ def assemble(
         if nuisance is not None
         else {},
     )
+    no_ceiling = (
+        []
+        if ceiling_delta >= s.min_delta_loglik
+        else [
+            "no ceiling light in the data: removing the ceiling changes the log-likelihood "
+            f"by {ceiling_delta:.2f} (< min_delta_loglik {s.min_delta_loglik:g}); "
+            "its height is not determined"
+        ]
+    )
     notes = (
-        list(prepared.notes)
+        no_ceiling
+        + list(prepared.notes)
         + [f"nuisance term left out: {n}" for n in (nuisance.notes if nuisance is not None else ())]
         + [
             f"wedge {int(d.wedge_index[k]) + offset}: posterior means did not fit, "
@@ -253,6 +281,8 @@ def assemble(
             for dd, _ in prepared.levels
         ],
         "notes": notes,
+        "ceiling_delta_loglik": ceiling_delta,
+        "ceiling_detected": bool(ceiling_delta >= s.min_delta_loglik),
         "fit": {
             "chi2_per_dof": fit.overall,
             "wedge_chi2_per_dof": [float(x) for x in fit.chi2_per_dof],

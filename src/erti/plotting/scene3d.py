@@ -67,7 +67,8 @@ def plot_scene_3d(
     norm = Normalize(vmin=lo, vmax=hi if hi > lo else lo + 1.0)
     mappable = ScalarMappable(norm=norm, cmap=cmap)
 
-    ceiling_h = result.ceiling.height_m if result.ceiling is not None else None
+    ceiling = result.detected_ceiling
+    ceiling_h = ceiling.height_m if ceiling is not None else None
     top = max([ceiling_h or 0.0] + [f.height_m for f in result.facets] + [1.0])
     pts = np.vstack([np.zeros((1, 2)), quads[:, :2, :2].reshape(-1, 2)])  # origin + ends
     reach = max(1.0, float(np.abs(pts).max()))

@@ -90,12 +90,9 @@ def scene_figure(result: Reconstruction):
 
     pts = np.vstack([np.zeros((1, 2)), quads[:, :2, :2].reshape(-1, 2)])
     reach = max(1.0, float(np.abs(pts).max()))
-    top = max(
-        [result.ceiling.height_m if result.ceiling else 0.0]
-        + [f.height_m for f in result.facets]
-        + [1.0]
-    )
-    if result.ceiling is not None:
+    ceiling = result.detected_ceiling
+    top = max([ceiling.height_m if ceiling else 0.0] + [f.height_m for f in result.facets] + [1.0])
+    if ceiling is not None:
         ring = ceiling_outline_xy(result)
         if len(ring) >= 3:
             n = len(ring)
