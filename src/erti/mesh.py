@@ -116,7 +116,7 @@ def room_mesh(result: Reconstruction, *, include_ceiling: bool = True) -> RoomMe
     rgb = _albedo_rgb(np.array([f.albedo for f in result.facets]))
     vertex_rgb = [np.repeat(rgb, 4, axis=0)]
     face_rgb = [np.repeat(rgb, 2, axis=0)]
-    if include_ceiling and result.ceiling is not None:
+    if include_ceiling and result.detected_ceiling is not None:
         outline = ceiling_outline_xy(result)
         if len(outline) >= 3:
             base = 4 * n
