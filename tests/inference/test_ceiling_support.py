@@ -1,4 +1,5 @@
-"""A ceiling is reported only where the data hold its light (docs/inference.md, section 6).
+"""A ceiling is reported only where the data hold its light (docs/inference.md, section 6);
+the library call checks the memory budget.
 
 An empty scene (nothing hidden, no ceiling) used to come out with a ceiling at an
 arbitrary height; a room with a ceiling must keep it. The support is the log-likelihood
@@ -38,3 +39,16 @@ def test_empty_scene_has_no_ceiling_and_a_room_keeps_its_own():
     # the flag survives the JSON form
     back = type(room).from_dict(room.to_dict())
     assert dataclasses.asdict(back.detected_ceiling) == dataclasses.asdict(room.ceiling)
+
+
+def test_library_reconstruct_refuses_work_beyond_the_memory_budget(monkeypatch):
+    # the library call, not only the command, checks the budget before any sampling
+    import pytest
+
+    from erti.errors import ErtiError
+
+    scene, acq = load_scene("empty_room")
+    meas = simulate(scene, acq, rng=1)
+    monkeypatch.setenv("ERTI_MEMORY_BUDGET_GIB", str(100_000 / 1024**3))
+    with pytest.raises(ErtiError, match="memory budget of 97.7 KiB"):
+        reconstruct(meas, SETTINGS, seed=0)

@@ -177,13 +177,6 @@ def _run(args: argparse.Namespace) -> int:
     )
 
     meas = read_measurement(args.input, spot_span_rad=args.spot_span_rad)
-    from erti.limits import check_memory, reconstruction_memory_bytes
-
-    check_memory(
-        reconstruction_memory_bytes(meas, settings),
-        "reconstructing it with these settings (range grid, templates, samples)",
-        str(args.input),
-    )
     update, close = _progress_bar(not args.quiet and sys.stderr.isatty())
     try:
         result = reconstruct(

@@ -24,6 +24,7 @@ from collections.abc import Callable
 from erti.inference.assemble import assemble, summarise_fine_level
 from erti.inference.levels import ChainJob, build_posterior, prepare_levels, run_chains
 from erti.inference.settings import ReconstructionSettings
+from erti.limits import check_memory, reconstruction_memory_bytes
 from erti.measurement import Measurement
 from erti.reconstruction import Reconstruction
 
@@ -65,6 +66,12 @@ def reconstruct(
         chain), ``summary_s``, and the CPU seconds of each (``*_cpu_s``).
     """
     s = settings or ReconstructionSettings()
+    # refuse, before any allocation, work beyond the memory budget (docs/limits.md)
+    check_memory(
+        reconstruction_memory_bytes(measurement, s),
+        "reconstructing it with these settings (range grid, templates, samples)",
+        str(measurement.provenance.source),
+    )
     t_start = time.perf_counter()
     prepared = prepare_levels(measurement, s)
     job = ChainJob(s, prepared.levels)
