@@ -238,3 +238,23 @@ def test_synthetic_laser_pos_not_decreasing(tmp_path):
 def test_synthetic_refuses_span(tmp_path):
     with pytest.raises(ErtiError, match="stores its spot positions"):
         read_mat(_write(tmp_path, _synthetic()), spot_span_rad=2.0)
+
+
+def test_struct_field_that_inflates_beyond_the_budget_is_refused(tmp_path, monkeypatch):
+    # the headers give a struct's shape (1 x 1), not its fields' sizes: a 64 MiB field of
+    # zeros compresses to ~64 kB; with a 16 MiB budget the file is refused before loading
+    from erti.io.read import read_measurement
+
+    path = tmp_path / "bomb.mat"
+    y = np.full((5, 400), 7, dtype=np.uint16)
+    params = {"laser_pos": np.zeros((2**23, 1))}  # 64 MiB of float64
+    scipy.io.savemat(path, {"Y": y, "binRes": 1.6e-11, "params": params}, do_compression=True)
+    assert path.stat().st_size < 2**20
+    monkeypatch.setenv("ERTI_MEMORY_BUDGET_GIB", str(16 / 1024))
+    with pytest.raises(ErtiError, match="decompressed.*memory budget"):
+        read_measurement(path)
+    # the same file is read (and then judged on its contents) with the default budget
+    monkeypatch.delenv("ERTI_MEMORY_BUDGET_GIB")
+    with pytest.raises(ErtiError) as exc:
+        read_measurement(path)
+    assert "memory budget" not in str(exc.value)

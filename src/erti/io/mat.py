@@ -59,7 +59,7 @@ from erti.constants import (
 )
 from erti.errors import ErtiError
 from erti.irf import fwhm_from_sigma, gaussian_irf
-from erti.limits import check_memory
+from erti.limits import check_memory, memory_budget_bytes
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 
 __all__ = ["read_mat"]
@@ -85,6 +85,50 @@ _CLASS_BYTES = {
 def _read_error(path: Path, exc: BaseException) -> ErtiError:
     detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
     return ErtiError(f"{path}: cannot read MATLAB file (truncated or corrupt?): {detail}")
+
+
+def _decompressed_bytes(path: Path, limit: float) -> float:
+    """Bytes the file's variables take once decompressed, counted up to ``limit``.
+
+    A MATLAB v5 file is a 128-byte header and a sequence of data elements, each with an
+    8-byte tag (data type, byte count; MAT-File Format, The MathWorks, sections 1-2).
+    Compressed elements (type 15, miCOMPRESSED) are inflated here in 1 MiB pieces and
+    only counted, so a small file whose struct fields (whose sizes the headers that
+    ``scipy.io.whosmat`` reads do not give) inflate to gigabytes is refused before
+    ``loadmat`` allocates them. Uncompressed elements count their byte count.
+    """
+    import zlib
+
+    total = 0.0
+    with open(path, "rb") as fh:
+        header = fh.read(128)
+        if len(header) < 128 or header[126:128] not in (b"IM", b"MI"):
+            return 0.0  # not v5 (v4, or damaged): loadmat reports it
+        order = "<" if header[126:128] == b"IM" else ">"
+        while total <= limit:
+            tag = fh.read(8)
+            if len(tag) < 8:
+                break
+            dtype, nbytes = np.frombuffer(tag, dtype=f"{order}u4")
+            if dtype != 15:
+                total += float(nbytes)
+                fh.seek(int(nbytes) + (-int(nbytes)) % 8, os.SEEK_CUR)
+                continue
+            inflate = zlib.decompressobj()
+            left = int(nbytes)
+            while left > 0 and total <= limit:
+                chunk = fh.read(min(left, 2**20))
+                if not chunk:
+                    break
+                left -= len(chunk)
+                try:
+                    while chunk and total <= limit:
+                        total += len(inflate.decompress(chunk, 2**20))
+                        chunk = inflate.unconsumed_tail
+                except zlib.error:
+                    return total  # damaged: loadmat reports it
+            fh.seek(left, os.SEEK_CUR)
+    return total
 
 
 def _load(path: Path) -> dict:
@@ -115,6 +159,9 @@ def _load(path: Path) -> dict:
         check_memory(nbytes, f"variable {name!r} ({' x '.join(map(str, shape))} {cls})", str(path))
         total += nbytes
     check_memory(total, f"the variables {', '.join(wanted)}", str(path))
+    # struct fields are not in the headers: count what the compressed variables inflate to
+    budget = memory_budget_bytes()
+    check_memory(_decompressed_bytes(path, budget), "the file's variables, decompressed", str(path))
     if not wanted:
         return {}
     try:
