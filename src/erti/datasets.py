@@ -22,13 +22,13 @@ server).
 from __future__ import annotations
 
 import fnmatch
-import hashlib
 import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 from erti.errors import ErtiError
+from erti.io.files import file_sha256
 
 __all__ = [
     "BASE_URL",
@@ -94,15 +94,6 @@ def _file_name(name: str) -> str:
 def expand_names(pattern: str) -> list[str]:
     """Dataset names matching ``pattern`` (``erti2020:*_30s``; shell wildcards), sorted."""
     return [n for n in dataset_names() if fnmatch.fnmatchcase(n, pattern)]
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """SHA-256 (hex) of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _local_dirs() -> list[Path]:

@@ -9,7 +9,6 @@ that an hour of sampling is never lost to a typo and no input is ever overwritte
 from __future__ import annotations
 
 import argparse
-import hashlib
 import os
 import sys
 from collections.abc import Iterable
@@ -17,6 +16,7 @@ from pathlib import Path
 
 from erti.errors import ErtiError
 from erti.io.atomic import check_output_path
+from erti.io.files import file_sha256
 from erti.reconstruction import Reconstruction, load_reconstruction
 
 #: Largest seed accepted on the command line (numpy seeds are non-negative integers).
@@ -76,15 +76,6 @@ def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: Iterable
                 raise ErtiError(
                     f"{opt_a} and {opt_b} name the same file {a}; one would replace the other"
                 )
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """Hex SHA-256 of a file's bytes (read in 1 MiB blocks)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(2**20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def load_result(path: str) -> Reconstruction:

@@ -8,6 +8,7 @@ forever, so every reader of erti checks first that its input is a regular file
 
 from __future__ import annotations
 
+import hashlib
 import os
 import stat
 from pathlib import Path
@@ -15,7 +16,7 @@ from pathlib import Path
 from erti.errors import ErtiError
 from erti.limits import format_bytes
 
-__all__ = ["MAX_TEXT_FILE_BYTES", "check_input_file", "read_text"]
+__all__ = ["MAX_TEXT_FILE_BYTES", "check_input_file", "file_sha256", "read_text"]
 
 #: Largest text input erti reads (configs, scene files, result JSON): 256 MiB.
 MAX_TEXT_FILE_BYTES = 256 * 2**20
@@ -92,3 +93,12 @@ def read_text(path: str | os.PathLike, what: str = "file") -> str:
         raise ErtiError(
             f"{path}: not UTF-8 text (byte {exc.start}); is it really a {what}?"
         ) from None
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
