@@ -3,35 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import urllib.request
-from pathlib import Path
 
 import pytest
 from live_helpers import small_settings
 
 from erti.live import LiveReconstruction
 from erti.live.serve import PLAN_DIV_ID, SCENE_DIV_ID, STATUS_ID, LiveServer
-
-CHROMIUM = "/usr/bin/chromium"
-
-
-def _require_browser() -> str:
-    """Playwright and Debian's chromium, or a skip; in CI (CI=true) a failure."""
-    missing = []
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        missing.append("the playwright package (pip install -e '.[test]')")
-    if not (Path(CHROMIUM).is_file() or shutil.which("chromium")):
-        missing.append("Debian's chromium (make browser)")
-    if missing:
-        message = "browser test needs " + " and ".join(missing)
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(message + " (CI=true: must not skip)")
-        pytest.skip(message)
-    return CHROMIUM if Path(CHROMIUM).is_file() else shutil.which("chromium")
 
 
 def test_server_serves_page_and_current_map(box_measurement):
@@ -54,8 +32,8 @@ def test_server_serves_page_and_current_map(box_measurement):
 
 @pytest.mark.browser
 @pytest.mark.slow
-def test_page_grows_wedge_by_wedge_in_headless_chromium(box_measurement):
-    executable = _require_browser()
+def test_page_grows_wedge_by_wedge_in_headless_chromium(box_measurement, chromium):
+    executable = chromium
     from playwright.sync_api import sync_playwright
 
     meas = box_measurement

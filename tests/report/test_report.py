@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +13,6 @@ from erti.errors import ErtiError
 from erti.io.read import read_measurement
 from erti.io.reference2020 import read_reference_reconstruction
 from erti.report import SCENE_DIV_ID, render_report, write_report
-
-CHROMIUM = "/usr/bin/chromium"
 
 
 @pytest.fixture(scope="module")
@@ -79,24 +74,6 @@ def test_cli_report(ref, tmp_path, capsys):
         assert out.read_bytes() == before
 
 
-def _require_browser():
-    """Playwright and Debian's chromium, or a skip; in CI (CI=true) a failure."""
-    ci = os.environ.get("CI", "").lower() == "true"
-    missing = []
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        missing.append("the playwright package (pip install -e '.[test]')")
-    if not (Path(CHROMIUM).is_file() or shutil.which("chromium")):
-        missing.append("Debian's chromium (make browser)")
-    if missing:
-        message = "browser test needs " + " and ".join(missing)
-        if ci:
-            pytest.fail(message + " (CI=true: must not skip)")
-        pytest.skip(message)
-    return CHROMIUM if Path(CHROMIUM).is_file() else shutil.which("chromium")
-
-
 def _ink(png: bytes) -> float:
     import io
 
@@ -109,8 +86,8 @@ def _ink(png: bytes) -> float:
 
 @pytest.mark.browser
 @pytest.mark.slow
-def test_report_in_headless_chromium(report_without_data):
-    executable = _require_browser()
+def test_report_in_headless_chromium(report_without_data, chromium):
+    executable = chromium
     from playwright.sync_api import sync_playwright
 
     errors: list[str] = []
