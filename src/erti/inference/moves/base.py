@@ -1,6 +1,7 @@
 """What every move returns, the interface it implements, and the registry of built-in moves.
 
-A move proposes; only the sampler accepts or rejects (style.md, "Moves are objects").
+A move proposes; only the sampler accepts or rejects (the split of emcee's moves,
+Foreman-Mackey et al. 2013).
 
 Two kinds of move exist:
 
