@@ -20,7 +20,14 @@ def test_no_citation_of_documents_outside_the_repository():
     offenders = []
     for path in _texts():
         text = path.read_text(encoding="utf-8", errors="replace")
-        for pattern in ("erti-model", "real-data.md", "style.md", "shared/docs", "/work/", "/home/"):
+        for pattern in (
+            "erti-model",
+            "real-data.md",
+            "style.md",
+            "shared/docs",
+            "/work/",
+            "/home/",
+        ):
             if pattern in text:
                 offenders.append(f"{path.relative_to(REPO)}: {pattern}")
     assert offenders == []
