@@ -25,7 +25,7 @@ from tiny_model import (
     tiny_posterior,
 )
 
-from erti.inference.moves import BirthDeath
+from erti.inference.moves import BirthDeath, Relocate
 from erti.inference.sampler import run_chain
 
 NUM_MOVES = 240_000
@@ -44,6 +44,7 @@ def _batch_z(samples: np.ndarray, expected: float, batches: int = 40) -> float:
 def _reference():
     configs, p = exact_configurations()
     counts = np.array([sum(len(c) for c in combo) for combo in configs])
+    cell_sums = np.array([sum(sum(c) for c in combo) for combo in configs])
     occupied0 = np.array([len(combo[0]) > 0 for combo in configs])
     rng = np.random.default_rng(12345)
     draws = rng.choice(len(configs), size=60_000, p=p)
@@ -51,6 +52,7 @@ def _reference():
     marks = np.array(marks)
     return {
         "mean_n": float(p @ counts),
+        "mean_cell_sum": float(p @ cell_sums),
         "p_n": np.array([p[counts == m].sum() for m in range(counts.max() + 1)]),
         "p_occupied0": float(p @ occupied0),
         "marks": marks,
@@ -79,6 +81,9 @@ def _z_scores(res, ref) -> dict[str, float]:
     # per-sample mean of each mark (NaN-free: use samples with at least one facet)
     z = {
         "num_facets": _batch_z(res.trace_num_facets, ref["mean_n"]),
+        "cell_sum": _batch_z(
+            np.array([rows[:, 0].sum() for _, rows in res.samples]), ref["mean_cell_sum"]
+        ),
         "wedge0_occupied": _batch_z(wedge0, ref["p_occupied0"]),
         "ceiling_height": _batch_z(res.trace_ceiling[:, 0], CEILING_PRIOR[0] * CEILING_PRIOR[1]),
         "ceiling_albedo": _batch_z(res.trace_ceiling[:, 1], CEILING_PRIOR[2] * CEILING_PRIOR[3]),
@@ -132,6 +137,45 @@ class _WrongBirth(BirthDeath):
             return None
         bias = math.log(1.5) if prop.kind == "birth" else -math.log(1.5)
         return prop._replace(log_ratio=prop.log_ratio + bias)
+
+
+class _WrongRelocate(Relocate):
+    """A relocate whose albedo map is not its own reverse (+0.2 in log albedo each time)."""
+
+    def propose(self, state, rng):
+        prop = super().propose(state, rng)
+        if prop is None:
+            return None
+        rows = prop.rows.copy()
+        moved = np.flatnonzero(rows[:, 0] != state.wedge_rows(prop.wedge)[:, 0])
+        rows[moved, 1] += 0.2
+        return prop._replace(rows=rows)
+
+
+class _RelocateWithoutRatio(Relocate):
+    """A relocate that forgets its proposal ratio log q(t) - log q(t')."""
+
+    def propose(self, state, rng):
+        prop = super().propose(state, rng)
+        return None if prop is None else prop._replace(log_ratio=0.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("wrong", "statistic"),
+    [(_WrongRelocate, "log_albedo_mean"), (_RelocateWithoutRatio, "cell_sum")],
+    ids=["albedo-map-not-reversible", "proposal-ratio-forgotten"],
+)
+def test_negative_control_wrong_relocate_fails(reference, wrong, statistic):
+    post = tiny_posterior()
+    moves, weights = default_moves(post)
+    index = next(i for i, m in enumerate(moves) if isinstance(m, Relocate))
+    moves[index] = wrong(post)
+    weights = list(weights)
+    weights[index] = 0.6  # the wrong move must carry enough weight to show
+    res = _run(moves, weights)
+    z = _z_scores(res, reference)
+    assert z[statistic] > Z_LIMIT, z
 
 
 @pytest.mark.slow

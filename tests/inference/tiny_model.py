@@ -7,7 +7,16 @@ import math
 
 import numpy as np
 
-from erti.inference.moves import BirthDeath, CeilingJoint, CeilingMove, DilateErode, Mark, Shift
+from erti.inference.moves import (
+    BirthDeath,
+    CeilingJoint,
+    CeilingMove,
+    DilateErode,
+    GroupMark,
+    Mark,
+    Relocate,
+    Shift,
+)
 from erti.inference.posterior import LevelData, Posterior
 from erti.inference.prior import PriorParams
 
@@ -22,6 +31,9 @@ PHI_MAX = math.pi / 3
 BISECTORS = np.array([2.6, 2.45, 2.3])
 CEILING_PRIOR = (4.0, 0.8, 2.0, 1.5)
 R0_M, STEP_M = 1.0, 0.1
+#: Birth/relocate range distribution: non-uniform (rising with the cell), so that the
+#: proposal ratios of both moves are exercised, not cancelled.
+LOG_CANDIDATES = np.log(np.tile(np.arange(1.0, G + 1.0), (L, 1)) / (G * (G + 1) / 2))
 
 
 def tiny_posterior() -> Posterior:
@@ -59,7 +71,7 @@ def tiny_posterior() -> Posterior:
         R0_M,
         STEP_M,
         G,
-        np.full((L, G), -math.log(G)),
+        LOG_CANDIDATES.copy(),
     )
     return Posterior(data, prior, ceiling_prior=CEILING_PRIOR, use_likelihood=False, capacity=4)
 
@@ -73,8 +85,10 @@ def default_moves(post: Posterior):
             Mark(0.6, 0.2),
             CeilingMove(0.3),
             CeilingJoint(0.3),
+            Relocate(post),
+            GroupMark([0.5, 0.3, 0.4]),
         ],
-        [0.25, 0.2, 0.2, 0.3, 0.05, 0.05],
+        [0.25, 0.2, 0.2, 0.3, 0.05, 0.05, 0.15, 0.15],
     )
 
 

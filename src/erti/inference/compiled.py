@@ -30,7 +30,7 @@ import numpy as np
 from numba import literal_unroll
 
 from erti.inference.moves.base import CEILING, GLOBAL, NOT_APPLICABLE, propose_kernel
-from erti.inference.posterior import wedge_loglik_compiled
+from erti.inference.posterior import wedge_loglik_compiled, wedge_unchanged
 from erti.inference.prior import _full, _local, ceiling_log_prior
 
 __all__ = [
@@ -266,8 +266,12 @@ def _run_segment(
             )
             dp_f = _full(newF, newn, p, w.lo, w.hi, w.buf) - scalars[2]
             if dp_c > -np.inf and dp_f > -np.inf:
+                same_ceiling = h == scalars[0] and a == scalars[1]
                 for kk in range(L):
-                    w.ll_all[kk] = _loglik(newF[kk], newn[kk], kk, h, a, d, phi_max, use_lik, w)
+                    if same_ceiling and wedge_unchanged(F, n, newF, newn, kk):
+                        w.ll_all[kk] = loglik[kk]  # the same facets and ceiling: cached
+                    else:
+                        w.ll_all[kk] = _loglik(newF[kk], newn[kk], kk, h, a, d, phi_max, use_lik, w)
                 if accept_global(
                     F,
                     n,

@@ -127,6 +127,18 @@ class LevelData(NamedTuple):
 
 
 @numba.njit(cache=True)
+def wedge_unchanged(F, n, newF, newn, k):
+    """Whether wedge ``k`` has the same facets in ``(newF, newn)`` as in ``(F, n)``."""
+    if newn[k] != n[k]:
+        return False
+    for i in range(n[k]):
+        for c in range(F.shape[2]):
+            if newF[k, i, c] != F[k, i, c]:
+                return False
+    return True
+
+
+@numba.njit(cache=True)
 def _wedge_model(rows, nk, ceil_h, ceil_a, g, t0, bw, irf, r0, step, phi_max, phys, model, work):
     to_physical(rows, nk, ceil_h, r0, step, phi_max, phys)
     model_into(model, phys, nk, ceil_h, ceil_a, g, t0, bw, irf, work)
@@ -537,9 +549,12 @@ class Posterior:
         d_facets = full_log_prior(F, n, self.prior) - state.log_prior
         if d_ceiling == -math.inf or d_facets == -math.inf:
             return -math.inf, -math.inf, state.loglik
+        same_ceiling = height_m == state.ceiling_height_m and albedo == state.ceiling_albedo
         ll = np.array(
             [
-                self.wedge_loglik(k, F[k, : n[k]], height_m, albedo)
+                state.loglik[k]  # the same facets and ceiling: cached
+                if same_ceiling and wedge_unchanged(state.F, state.n, F, n, k)
+                else self.wedge_loglik(k, F[k, : n[k]], height_m, albedo)
                 for k in range(self.data.num_wedges)
             ]
         )

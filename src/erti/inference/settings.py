@@ -180,6 +180,8 @@ class ReconstructionSettings:
             "mark": 0.395,
             "ceiling": 0.005,
             "ceiling_joint": 0.0,
+            "relocate": 0.0,
+            "group_mark": 0.0,
         }
     )
     thin: int = 2

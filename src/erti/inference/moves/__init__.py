@@ -9,7 +9,9 @@ from erti.inference.moves.birth_death import BirthDeath
 from erti.inference.moves.ceiling import CeilingMove
 from erti.inference.moves.ceiling_joint import CeilingJoint
 from erti.inference.moves.dilate_erode import DilateErode
+from erti.inference.moves.group_mark import GroupMark
 from erti.inference.moves.mark import Mark
+from erti.inference.moves.relocate import Relocate
 from erti.inference.moves.shift import Shift
 
 __all__ = [
@@ -18,9 +20,11 @@ __all__ = [
     "CeilingJoint",
     "CeilingMove",
     "DilateErode",
+    "GroupMark",
     "KernelMove",
     "Mark",
     "Move",
     "Proposal",
+    "Relocate",
     "Shift",
 ]
