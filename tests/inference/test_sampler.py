@@ -248,3 +248,66 @@ def test_spawned_workers_give_the_same_chains(small_room):
         assert x.chain == y.chain
         for a, b in zip(x.levels, y.levels, strict=True):
             _assert_same_chain(a, b)
+
+
+def test_annealed_burn_in_follows_its_schedule_and_records_at_temperature_one(
+    small_room, monkeypatch
+):
+    from erti.inference import sampler
+
+    post, start, s = small_room
+    moves, weights = build_moves(post, s)
+    seen = []  # (beta, moves, track) of every advance
+    original = sampler.Walker.advance
+
+    def spy(self, num_moves, *, track):
+        seen.append((self.beta, num_moves, track))
+        return original(self, num_moves, track=track)
+
+    monkeypatch.setattr(sampler.Walker, "advance", spy)
+    T0, anneal, burn = 20.0, 3000, 4500
+    run_chain(
+        post,
+        start,
+        moves,
+        weights,
+        5000,
+        np.random.default_rng(2),
+        burn_in=burn,
+        thin=50,
+        anneal_temperature=T0,
+        anneal_moves=anneal,
+    )
+    done = 0
+    for beta, count, track in seen:
+        # T(i) = T0^(1 - i / anneal) at the segment's first move i, then 1
+        expected = 1.0 / T0 ** (1 - done / anneal) if done < anneal else 1.0
+        assert beta == pytest.approx(expected, rel=1e-12), (done, beta)
+        assert track == (done >= burn)
+        done += count
+    assert done == 5000 and seen[0][0] == pytest.approx(1 / T0)
+
+
+def test_no_annealing_gives_the_plain_chain(small_room):
+    post, start, s = small_room
+    moves, weights = build_moves(post, s)
+    a, b = (
+        run_chain(
+            post,
+            start,
+            moves,
+            weights,
+            1200,
+            np.random.default_rng(5),
+            burn_in=600,
+            thin=40,
+            anneal_temperature=t,
+            anneal_moves=m,
+        )
+        for t, m in ((1.0, 600), (50.0, 0))
+    )
+    plain = run_chain(
+        post, start, moves, weights, 1200, np.random.default_rng(5), burn_in=600, thin=40
+    )
+    _assert_same_chain(a, plain)
+    _assert_same_chain(b, plain)

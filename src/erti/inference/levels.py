@@ -345,6 +345,8 @@ def run_levels(
                 burn_in=burn,
                 thin=thin,
                 progress=level_progress,
+                anneal_temperature=s.anneal_temperature,
+                anneal_moves=int(s.anneal_fraction * burn),
             )
         level_progress(num_moves)
         results.append(res)

@@ -385,6 +385,8 @@ def run_chain(
     progress: Callable[[int], None] | None = None,
     compiled: bool | None = None,
     inverse_temperature: float = 1.0,
+    anneal_temperature: float = 1.0,
+    anneal_moves: int = 0,
 ) -> ChainResult:
     """Run ``num_moves`` reversible-jump moves from ``state`` (a warm start is fine).
 
@@ -408,6 +410,12 @@ def run_chain(
         Use the compiled driver; ``None``: whenever possible.
     inverse_temperature : float
         Inverse temperature of the likelihood (1: the posterior).
+    anneal_temperature, anneal_moves : float, int
+        Annealed burn-in: over the first ``anneal_moves`` moves (at most the burn-in) the
+        likelihood's temperature falls geometrically from ``anneal_temperature`` to 1,
+        ``T(i) = anneal_temperature^(1 - i / anneal_moves)``, in steps of 1000 moves;
+        the rest of the burn-in and every recorded move run at temperature 1, so the
+        samples are of the posterior whatever the schedule (it only moves the start).
 
     Returns
     -------
@@ -428,12 +436,18 @@ def run_chain(
     )
     done = 0
     burn = min(max(int(burn_in), 0), num_moves)
+    anneal = min(max(int(anneal_moves), 0), burn) if anneal_temperature > 1.0 else 0
     while done < burn:
         count = min(1000, burn - done)
+        if done < anneal:
+            walker.beta = inverse_temperature / anneal_temperature ** (1.0 - done / anneal)
+        else:
+            walker.beta = float(inverse_temperature)
         walker.advance(count, track=False)
         done += count
         if progress is not None:
             progress(done)
+    walker.beta = float(inverse_temperature)
     reported = done
     while done < num_moves:
         count = min(thin, num_moves - done)

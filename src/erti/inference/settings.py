@@ -28,6 +28,8 @@ __all__ = [
 
 #: Largest ``chains`` accepted.
 MAX_CHAINS = 64
+#: Largest ``anneal_temperature`` accepted (beyond it the likelihood is switched off).
+MAX_ANNEAL_TEMPERATURE = 1.0e6
 #: Largest ``tempering_rungs`` accepted.
 MAX_RUNGS = 16
 
@@ -67,6 +69,12 @@ class ReconstructionSettings:
         Temperature of the hottest replica (geometric ladder from 1).
     tempering_swap_every : int
         Moves per wedge between swap rounds of adjacent replicas.
+    anneal_temperature : float
+        Annealed burn-in: the likelihood's temperature at the start of each level's
+        burn-in, falling geometrically to 1 (:func:`erti.inference.sampler.run_chain`);
+        1 = no annealing. Recorded samples always come from the posterior.
+    anneal_fraction : float
+        Fraction of each level's burn-in over which the temperature falls to 1.
 
     Data and model
     --------------
@@ -186,6 +194,8 @@ class ReconstructionSettings:
     )
     thin: int = 2
     tempering_rungs: int = 1
+    anneal_temperature: float = 10.0
+    anneal_fraction: float = 0.5
     tempering_max_temperature: float = 10.0
     tempering_swap_every: int = 1
 
@@ -315,6 +325,16 @@ class ReconstructionSettings:
             "a number >= 1",
         )
         integer("tempering_swap_every", 1, MAX_ITERATIONS)
+        need(
+            isinstance(self.anneal_temperature, (int, float))
+            and not isinstance(self.anneal_temperature, bool)
+            and math.isfinite(self.anneal_temperature)
+            and 1 <= self.anneal_temperature <= MAX_ANNEAL_TEMPERATURE,
+            "anneal_temperature",
+            f"a number in [1, {MAX_ANNEAL_TEMPERATURE:g}] (1 = no annealing)",
+        )
+        if number("anneal_fraction"):
+            need(0 <= self.anneal_fraction <= 1, "anneal_fraction", "in [0, 1]")
         need(self.likelihood in ("gaussian", "skellam"), "likelihood", "'gaussian' or 'skellam'")
         for key in ("drop_corrupted_first_wedge", "pedestal", "late_light", "visible_shift"):
             need(isinstance(getattr(self, key), bool), key, "true or false")
