@@ -24,9 +24,10 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy import special, stats
+from scipy import stats
 
 from erti.errors import ErtiError
+from erti.inference.diagnostics import ess_bulk
 
 __all__ = [
     "CoverageEstimate",
@@ -40,21 +41,13 @@ __all__ = [
 ]
 
 
-def _rank_normalise(draws: np.ndarray) -> np.ndarray:
-    """Normal scores of the pooled ranks (Vehtari et al. 2021, eq. 14); handles ``inf``."""
-    flat = draws.ravel()
-    ranks = stats.rankdata(flat, method="average")
-    z = special.ndtri((ranks - 0.375) / (flat.size + 0.25))
-    return z.reshape(draws.shape)
-
-
 def effective_sample_size(draws: np.ndarray) -> float:
-    """Multi-chain effective sample size of rank-normalised draws.
+    """Multi-chain effective sample size of draws, for thinning the ranks.
 
-    The autocorrelation estimator of Stan / BDA3 (eq. 11.7-11.8) with Geyer's initial
-    monotone sequence, applied to normal scores of the pooled ranks (Vehtari, Gelman,
-    Simpson, Carpenter, Buerkner 2021, "bulk ESS"), so that draws with ``inf`` (a wedge
-    with no facet) are allowed.
+    The bulk ESS of :func:`erti.inference.diagnostics.ess_bulk` (split, rank-normalised
+    chains, Geyer's initial monotone sequence; Vehtari, Gelman, Simpson, Carpenter,
+    Buerkner 2021, as ArviZ computes it). Ranks allow draws of ``inf`` (a wedge with no
+    facet).
 
     Parameters
     ----------
@@ -71,31 +64,9 @@ def effective_sample_size(draws: np.ndarray) -> float:
     x = np.asarray(draws, dtype=float)
     if x.ndim != 2 or x.shape[1] < 4:
         raise ErtiError(f"draws must have shape (num_chains, >= 4), got {x.shape}")
-    m, n = x.shape
-    scores = _rank_normalise(x)
-    chain_means = scores.mean(axis=1)
-    z = scores - chain_means[:, None]
-    var_within = float(np.mean(z.var(axis=1, ddof=1)))
     if np.all(x == x.flat[0]):
         return math.nan
-    if not var_within > 0:  # every chain constant, at different values
-        return float(m)
-    # per-chain autocovariance by FFT, averaged over chains
-    size = 1 << int(math.ceil(math.log2(2 * n)))
-    f = np.fft.rfft(z, n=size, axis=1)
-    acov = np.fft.irfft(f * np.conj(f), n=size, axis=1)[:, :n] / n
-    var_between = n * float(np.var(chain_means, ddof=1)) if m > 1 else 0.0
-    var_plus = (n - 1) / n * var_within + var_between / n
-    rho = 1.0 - (var_within - acov.mean(axis=0)) / var_plus  # BDA3 eq. 11.7
-    rho[0] = 1.0
-    # Geyer: sums of adjacent pairs, truncated at the first negative, made monotone
-    num_pairs = n // 2
-    pairs = rho[: 2 * num_pairs].reshape(num_pairs, 2).sum(axis=1)
-    stop = np.flatnonzero(pairs < 0)
-    pairs = pairs[: stop[0]] if stop.size else pairs
-    pairs = np.minimum.accumulate(pairs)
-    tau = -1.0 + 2.0 * float(pairs.sum())  # integrated autocorrelation time
-    return float(np.clip(m * n / max(tau, 1e-12), 1.0, m * n))
+    return float(np.clip(ess_bulk(x), 1.0, x.size))
 
 
 def thin_to_independent(draws: np.ndarray) -> np.ndarray:
