@@ -1,7 +1,8 @@
 """Reconstruct every 30 s experimental file and the built-in simulations; write docs/results.md.
 
 For each 30 s file of the 2020 data (empty_room, big_empty_room, board, mannequin,
-mannequins, staircase) this runs ``erti reconstruct`` at the default settings with seed 0
+mannequins, staircase) this reconstructs at the default settings with seed 0 (all runs
+go through :func:`erti.batch.run_batch`, the engine of ``erti batch``)
 and records the number of facets, the ceiling height, the runtime and the chains' worst
 rank-normalised R-hat, and draws the plan view and the 3D scene. For staircase_30s it also draws
 the fit and the measurement, overlays erti's facets on the authors' own reconstruction
@@ -30,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from erti.batch import Manifest, run_batch
 from erti.errors import ErtiError
 from erti.evaluate import evaluate
 from erti.io.atomic import atomic_path
@@ -94,11 +96,22 @@ def _load(path: Path) -> Reconstruction:
 REUSE = False
 
 
-def _reconstruct(inp: Path, out: Path, seed: int) -> tuple[Reconstruction, float]:
-    if REUSE and out.is_file():
-        return _load(out), math.nan
-    wall = _erti("reconstruct", str(inp), "-o", str(out), "--seed", str(seed), "--quiet")
-    return _load(out), wall
+def _batch(inputs: list[Path], out_dir: Path, seed: int, settings: dict | None = None) -> dict:
+    """Reconstruct ``inputs`` with ``seed`` through erti's batch engine.
+
+    :func:`erti.batch.run_batch` on a LocalCluster (``erti batch``'s library call; one
+    worker, whose reconstruction runs its two chains on the two cores). Returns
+    ``{input stem: Reconstruction}`` from the run files ``out_dir/runs/<stem>.s<seed>.json``.
+    With ``--reuse`` finished runs are kept (the batch resumes), otherwise redone.
+    """
+    manifest = Manifest.from_mapping(
+        {"inputs": [str(p) for p in inputs], "seeds": [seed], "settings": dict(settings or {})},
+        source="studies/real_data.py",
+    )
+    result = run_batch(manifest, out_dir, force=not REUSE, log=print)
+    if result.num_failed:
+        raise SystemExit(f"{result.num_failed} reconstruction(s) failed: {out_dir / 'summary.csv'}")
+    return {p.stem: _load(out_dir / "runs" / f"{p.stem}.s{seed}.json") for p in map(Path, inputs)}
 
 
 #: The studies on real data that other scripts write, linked from the end of results.md.
@@ -113,6 +126,24 @@ OTHER_STUDIES = """## Other studies on the real data
 * **What interreflections add** (multi-bounce renders beside the real data's late light
   and pedestal): [multibounce.md](multibounce.md), `python studies/multibounce.py`.
 """
+
+
+def _dwell_section(docs_dir: Path) -> str:
+    """The dwell study's table and figures, as studies/dwell_study.py last wrote them into
+    docs/dwell.md (between its markers), so that results.md shows them too."""
+    path = docs_dir / "dwell.md"
+    text = path.read_text(encoding="utf-8") if path.is_file() else ""
+    start, end = "<!-- dwell-table:start -->", "<!-- dwell-table:end -->"
+    if start not in text or end not in text:
+        return "## The same map from every dwell\n\nNot run: `python studies/dwell_study.py`."
+    table = text[text.index(start) + len(start) : text.index(end)].strip()
+    return (
+        "## The same map from every dwell (24 files x 4 seeds, `erti batch`)\n\n"
+        "Copied from [dwell.md](dwell.md), which `python studies/dwell_study.py` writes (96 "
+        "reconstructions through `erti.batch.run_batch`) and where the measures are "
+        "defined. Agreement = the share of wedges whose nearest facet lies within 3 cm of "
+        "the 60 s map of another seed; the 60 s row is the seed-to-seed repeatability.\n\n" + table
+    )
 
 
 def _max_rhat(result: Reconstruction) -> float:
@@ -199,32 +230,14 @@ def _wall_reach(result: Reconstruction) -> float:
     return float(np.median([f.height_m / result.ceiling.height_m for f in far.values()]))
 
 
-def _terms_runs(data_dir: Path, work_dir: Path, seed: int) -> dict:
-    """Reconstruct every TERM_FILES file with the nuisance terms off and at the defaults."""
-    off_cfg = work_dir / "terms_off.json"
-    with atomic_path(off_cfg) as tmp:
-        tmp.write_text(json.dumps(TERMS_OFF), encoding="utf-8")
+def _terms_runs(data_dir: Path, work_dir: Path, seed: int, after: dict) -> dict:
+    """Reconstruct every TERM_FILES file with the nuisance terms off; pair each with its
+    reconstruction at the defaults (``after``, by file stem)."""
+    paths = [data_dir / f"{name}.mat" for name in TERM_FILES]
+    before = _batch(paths, work_dir / "batch_terms_off", seed, TERMS_OFF)
     runs = {}
     for name in TERM_FILES:
-        path = data_dir / f"{name}.mat"
-        before_json = work_dir / f"{name}_terms_off.json"
-        if not (REUSE and before_json.is_file()):
-            _erti(
-                "reconstruct",
-                str(path),
-                "-o",
-                str(before_json),
-                "--seed",
-                str(seed),
-                "--config",
-                str(off_cfg),
-                "--quiet",
-            )
-        after_json = work_dir / f"{name}.json"
-        if not ((REUSE or name.endswith("_30s")) and after_json.is_file()):
-            # the 30 s files at the defaults were reconstructed above (same file name)
-            _erti("reconstruct", str(path), "-o", str(after_json), "--seed", str(seed), "--quiet")
-        runs[name] = (_load(before_json), _load(after_json))
+        runs[name] = (before[name], after[name])
         b, a = runs[name]
         print(
             f"terms {name:20s} chi2/dof {b.diagnostics['fit']['chi2_per_dof']:.3f} -> "
@@ -532,24 +545,35 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
             str(data_dir / "staircase_30s.mat"),
             "-o",
             str(work_dir / "warm_up.json"),
-            "--iterations",
-            "4",
+            "--preset",
+            "fast",
             "--quiet",
         )
+
+    real_paths = [data_dir / f"{name}_30s.mat" for name in SCENES]
+    real_paths += [data_dir / f"{name}.mat" for name in TERM_FILES if not name.endswith("_30s")]
+    for path in real_paths:
+        if not path.is_file():
+            raise SystemExit(f"{path}: no such file (use --data DIR)")
+    sim_paths = []
+    for name in builtin_scenes():
+        h5 = work_dir / f"sim_{name}.h5"
+        if not (REUSE and h5.is_file()):
+            _erti("simulate", name, "-o", str(h5), "--seed", str(seed))
+        sim_paths.append(h5)
+    # every reconstruction at the defaults in one batch (erti batch's engine, issue 11)
+    done = _batch(real_paths + sim_paths, work_dir / "batch", seed)
 
     real = []
     results: dict[str, Reconstruction] = {}
     for name in SCENES:
         path = data_dir / f"{name}_30s.mat"
-        if not path.is_file():
-            raise SystemExit(f"{path}: no such file (use --data DIR)")
-        res, wall = _reconstruct(path, work_dir / f"{name}_30s.json", seed)
-        results[name] = res
+        res = results[name] = done[path.stem]
         print(f"{name:15s} {len(res.facets):3d} facets  {res.runtime_s:5.1f} s", flush=True)
         meas = read_measurement(path)
         plan = _save(plot_plan_view(res), fig_dir / f"plan_{name}_30s.png")
         scene = _save(plot_scene_3d(res), fig_dir / f"scene3d_{name}_30s.png")
-        real.append((name, meas, res, wall, plan, scene))
+        real.append((name, meas, res, res.runtime_s, plan, scene))
 
     stair = results["staircase"]
     stair_meas = next(m for n, m, *_ in real if n == "staircase")
@@ -562,11 +586,8 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
     overlay_png = _save(_overlay_figure(stair, ref), fig_dir / "overlay_staircase_30s.png")
 
     sims = []
-    for name in builtin_scenes():
-        h5 = work_dir / f"sim_{name}.h5"
-        if not (REUSE and h5.is_file()):
-            _erti("simulate", name, "-o", str(h5), "--seed", str(seed))
-        res, wall = _reconstruct(h5, work_dir / f"sim_{name}.json", seed)
+    for name, h5 in zip(builtin_scenes(), sim_paths, strict=True):
+        res = done[h5.stem]
         truth, _ = load_scene(name)
         acc = evaluate(res, truth, tolerance_m=0.1)
         steps = None
@@ -574,15 +595,16 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
             groups = truth_step_groups(truth, res)
             steps = list(zip(groups, step_heights(res, list(groups.values())), strict=True))
         png = _save(plot_plan_view(res, truth=truth), fig_dir / f"plan_sim_{name}.png")
-        sims.append((name, truth, res, acc, steps, wall, png))
+        sims.append((name, truth, res, acc, steps, res.runtime_s, png))
         print(f"sim {name:11s} {len(res.facets):3d} facets  {res.runtime_s:5.1f} s", flush=True)
 
     truth, _ = load_scene_file(data_dir / "truth" / "staircase.yaml")
     assert all(abs(truth.walls[j].height_m - FOAM_HEIGHT_M) < 1e-9 for j in FOAM_WALLS)
-    terms = _terms_section(_terms_runs(data_dir, work_dir, seed), ref, truth)
+    terms = _terms_section(_terms_runs(data_dir, work_dir, seed, done), ref, truth)
     total = time.perf_counter() - t_start
     text = _page(real, stair, ref, sims, (fit_png, detail_png, meas_png, overlay_png), total, seed)
-    text = text.rstrip("\n") + "\n\n" + "\n".join(terms) + "\n\n" + OTHER_STUDIES
+    text = text.rstrip("\n") + "\n\n" + "\n".join(terms) + "\n\n" + _dwell_section(docs_dir)
+    text += "\n\n" + OTHER_STUDIES
     with atomic_path(docs_dir / "results.md") as tmp:
         tmp.write_text(text, encoding="utf-8")
     summary = {
@@ -863,10 +885,12 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
         out.append(
             "* **The two chains often disagree.** Max R-hat above 1.1 for "
             + ", ".join(f"{n} ({v:.2f})" for n, v in bad)
-            + ". The chains settle in different local modes (different ceiling heights, "
-            "which move rarely, and different numbers of facets), so the ± values in the "
-            "tables are within-mode spreads and understate the real uncertainty. Longer "
-            "runs or more chains would be needed for trustworthy error bars."
+            + ". The chains settle in different local modes (runs of walls with other "
+            "orientation/albedo trade-offs, far walls 0.3-0.5 m apart, extra facets hidden "
+            "behind a wall), so the ± values in the tables are within-mode spreads and "
+            "understate the real uncertainty. The annealed burn-in lowered the median max "
+            "R-hat from 1.57 to 1.30; 2-4x longer runs and the mode-crossing moves tried did "
+            "not close the gap (docs/inference.md, section 8.5)."
         )
     faint = []
     for n, _m, r, *_ in real:
