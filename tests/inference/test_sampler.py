@@ -311,3 +311,25 @@ def test_no_annealing_gives_the_plain_chain(small_room):
     )
     _assert_same_chain(a, plain)
     _assert_same_chain(b, plain)
+
+
+def test_both_loops_same_trace_with_the_optional_moves(small_room):
+    """relocate and group mark (off by default) with the likelihood: the same whole trace
+    from both loops; group mark's global proposals reuse the cached log-likelihood of
+    the wedges they leave unchanged, which must equal a fresh evaluation."""
+    post, start, s = small_room
+    s2 = ReconstructionSettings.from_mapping(
+        {"levels": 1, "move_weights": {"ceiling": 0.05, "relocate": 0.1, "group_mark": 0.2}}
+    )
+    moves, weights = build_moves(post, s2)
+    assert {m.name for m in moves} >= {"relocate", "group_mark"}
+    a, b = (
+        run_chain(post, start, moves, weights, 1500, np.random.default_rng(4), burn_in=300,
+                  thin=40, compiled=compiled)
+        for compiled in (False, True)
+    )  # fmt: skip
+    assert a.acceptance["relocate"][1] > 0 and sum(a.acceptance["group_orientation"]) > 0
+    _assert_same_chain(a, b)
+    final = a.final
+    fresh = post.make_state(final.F, final.n, final.ceiling_height_m, final.ceiling_albedo)
+    np.testing.assert_array_equal(final.loglik, fresh.loglik)
