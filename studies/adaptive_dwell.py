@@ -21,7 +21,9 @@ truth (``truth/staircase.yaml``, :func:`erti.evaluate.evaluate`, 10 cm tolerance
 Thinning draws from seed 2, the same for every policy.
 
 Run from the repo root: ``.venv/bin/python studies/adaptive_dwell.py [--scenes a,b]``.
-Prints a Markdown table (and writes ``build/adaptive_dwell.json``).
+Prints a Markdown table, writes ``build/adaptive_dwell.json`` and, for all six scenes,
+the summary and per-scene tables into docs/live.md between its ``adaptive-table``
+markers (``--report-only`` rewrites them from the JSON without running anything).
 """
 
 from __future__ import annotations
@@ -90,12 +92,99 @@ def _record(rows, name, ref, truth, policy, result, dwells) -> None:
     )
 
 
+def _role(rows_of_scene: list[dict]) -> list[str]:
+    """The role of each row of one scene: uniform 10/30/60, adaptive A/B, same total A/B."""
+    roles, adaptive = [], 0
+    for row in rows_of_scene:
+        policy = row["policy"]
+        if policy.startswith("reference"):
+            roles.append("reference")
+        elif policy.startswith("adaptive"):
+            adaptive += 1
+            roles.append("adaptive " + "AB"[adaptive - 1])
+        elif policy.endswith("(same total)"):
+            roles.append("uniform, same total as " + "AB"[adaptive - 1])
+        else:
+            roles.append(policy)
+    return roles
+
+
+def tables(rows: list[dict]) -> list[str]:
+    """Markdown: the summary over scenes (dwell summed, agreement averaged) and per scene."""
+    by_role: dict[str, list[dict]] = {}
+    scenes = list(dict.fromkeys(r["scene"] for r in rows))
+    for name in scenes:
+        mine = [r for r in rows if r["scene"] == name]
+        for role, row in zip(_role(mine), mine, strict=True):
+            by_role.setdefault(role, []).append(row)
+    out = [
+        f"Summary over the {len(scenes)} scenes (total dwell summed over scenes; agreement "
+        "averaged):",
+        "",
+        "| policy | total dwell (s) | mean dwell per spot (s) | agreement (10 cm) | "
+        "agreement (3 cm) |",
+        "|---|---|---|---|---|",
+    ]
+    for role, group in by_role.items():
+        if role == "reference":
+            continue
+        total = sum(r["total_dwell_s"] for r in group)
+        spots = sum(len(r["dwells_s"]) for r in group)
+        label = role + (" (sampler-seed floor)" if role == "uniform 60 s" else "")
+        out.append(
+            f"| {label} | {total:.0f} | {total / spots:.1f} | "
+            f"{100 * np.mean([r['agreement_10cm'] for r in group]):.1f} % | "
+            f"{100 * np.mean([r['agreement_3cm'] for r in group]):.1f} % |"
+        )
+    out += [
+        "",
+        "Per scene:",
+        "",
+        "| scene | policy | total dwell (s) | mean dwell per spot (s) | agreement with 60 s map "
+        "(10 cm) | (3 cm) | truth recovered |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        rec = r.get("truth_recovered")
+        rec_text = "" if rec is None else f"{100 * rec:.1f} %"
+        if r["policy"].startswith("reference"):
+            out.append(f"| {r['scene']} | {r['policy']} | | 60.0 | 100 % | 100 % | {rec_text} |")
+            continue
+        out.append(
+            f"| {r['scene']} | {r['policy']} | {r['total_dwell_s']:.0f} | "
+            f"{r['mean_dwell_s']:.1f} | {100 * r['agreement_10cm']:.1f} % | "
+            f"{100 * r['agreement_3cm']:.1f} % | {rec_text} |"
+        )
+    return out
+
+
+def write_doc(path: Path, lines: list[str]) -> None:
+    """Replace the text between the ``adaptive-table`` markers of ``path``."""
+    start, end = "<!-- adaptive-table:start -->", "<!-- adaptive-table:end -->"
+    text = path.read_text(encoding="utf-8")
+    if start not in text or end not in text:
+        raise SystemExit(f"{path}: no {start} ... {end} markers")
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    tmp = path.with_suffix(".md.tmp")
+    tmp.write_text(head + start + "\n" + "\n".join(lines) + "\n" + end + tail, encoding="utf-8")
+    tmp.replace(path)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(DEFAULT_DATA))
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--out", default=str(REPO_ROOT / "build" / "adaptive_dwell.json"))
+    ap.add_argument(
+        "--report-only", action="store_true", help="rewrite docs/live.md's tables from --out"
+    )
     args = ap.parse_args()
+    doc = REPO_ROOT / "docs" / "live.md"
+    if args.report_only:
+        write_doc(doc, tables(json.loads(Path(args.out).read_text())))
+        print(f"wrote the tables of {doc}")
+        return
     truth, _ = load_scene_file(Path(args.data) / "truth" / "staircase.yaml")
     rows = []
     print(f"load average at start: {os.getloadavg()}", flush=True)
@@ -163,6 +252,9 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(rows, indent=1) + "\n")
     print(f"load average at the end: {os.getloadavg()}")
+    if set(args.scenes.split(",")) == set(SCENES):
+        write_doc(doc, tables(rows))
+        print(f"wrote the tables of {doc}")
 
 
 if __name__ == "__main__":

@@ -128,21 +128,44 @@ OTHER_STUDIES = """## Other studies on the real data
 """
 
 
-def _dwell_section(docs_dir: Path) -> str:
-    """The dwell study's table and figures, as studies/dwell_study.py last wrote them into
-    docs/dwell.md (between its markers), so that results.md shows them too."""
-    path = docs_dir / "dwell.md"
+def _copied_section(docs_dir: Path, page: str, marker: str, title: str, intro: str) -> str:
+    """The tables another study last wrote into ``docs_dir / page`` between its
+    ``<!-- marker:start -->`` and ``<!-- marker:end -->``, under ``title``."""
+    path = docs_dir / page
     text = path.read_text(encoding="utf-8") if path.is_file() else ""
-    start, end = "<!-- dwell-table:start -->", "<!-- dwell-table:end -->"
+    start, end = f"<!-- {marker}:start -->", f"<!-- {marker}:end -->"
     if start not in text or end not in text:
-        return "## The same map from every dwell\n\nNot run: `python studies/dwell_study.py`."
+        return f"## {title}\n\nNot run (see [{page}]({page}))."
     table = text[text.index(start) + len(start) : text.index(end)].strip()
-    return (
-        "## The same map from every dwell (24 files x 4 seeds, `erti batch`)\n\n"
+    return f"## {title}\n\n{intro}\n\n{table}"
+
+
+def _dwell_section(docs_dir: Path) -> str:
+    """The dwell study's table and figures (studies/dwell_study.py, docs/dwell.md)."""
+    return _copied_section(
+        docs_dir,
+        "dwell.md",
+        "dwell-table",
+        "The same map from every dwell (24 files x 4 seeds, `erti batch`)",
         "Copied from [dwell.md](dwell.md), which `python studies/dwell_study.py` writes (96 "
         "reconstructions through `erti.batch.run_batch`) and where the measures are "
         "defined. Agreement = the share of wedges whose nearest facet lies within 3 cm of "
-        "the 60 s map of another seed; the 60 s row is the seed-to-seed repeatability.\n\n" + table
+        "the 60 s map of another seed; the 60 s row is the seed-to-seed repeatability.",
+    )
+
+
+def _adaptive_section(docs_dir: Path) -> str:
+    """The adaptive-dwell study's tables (studies/adaptive_dwell.py, docs/live.md)."""
+    return _copied_section(
+        docs_dir,
+        "live.md",
+        "adaptive-table",
+        "Adaptive dwell against uniform dwell (the six 60 s scenes, thinned binomially)",
+        "Copied from [live.md](live.md#adaptive-dwell-python-studiesadaptive_dwellpy), "
+        "which `python studies/adaptive_dwell.py` writes and where the policies, the exact "
+        "binomial thinning and the reading of these numbers are given. Agreement = the "
+        "share of wedges whose nearest-surface range agrees with the live map of the full "
+        "60 s data (seed 0) within 10 cm (3 cm); every other map uses sampler seed 1.",
     )
 
 
@@ -604,6 +627,7 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
     total = time.perf_counter() - t_start
     text = _page(real, stair, ref, sims, (fit_png, detail_png, meas_png, overlay_png), total, seed)
     text = text.rstrip("\n") + "\n\n" + "\n".join(terms) + "\n\n" + _dwell_section(docs_dir)
+    text += "\n\n" + _adaptive_section(docs_dir)
     text += "\n\n" + OTHER_STUDIES
     with atomic_path(docs_dir / "results.md") as tmp:
         tmp.write_text(text, encoding="utf-8")
