@@ -94,10 +94,13 @@ def test_reconstruction_recovers_late_light_and_fits_like_the_simulation(
 ):
     """The full likelihood: late-light amplitudes at their true size with the effects;
     chi^2/dof near 1 with the terms on, worse with them off. (Without late light the
-    amplitudes are not near zero: see the xfail test below.)"""
-    s = ReconstructionSettings(
-        iterations=400, chains=1, pedestal=True, late_light=True, visible_shift=True
-    )
+    amplitudes are not near zero: see the xfail test below.)
+
+    At the default budget (3000 moves per wedge per level), one chain: over seeds 0-3
+    the median amplitude ratio was 1.04-1.32. At 400 moves, the budget this test used
+    before, it was 1.16-1.55 without and 1.27-1.92 with the annealed burn-in: wider than
+    the tolerance, so the test measured the seed rather than the term."""
+    s = ReconstructionSettings(chains=1, pedestal=True, late_light=True, visible_shift=True)
     rec = reconstruct(with_effects, s, seed=0)
     late = np.array(rec.model["nuisance"]["posterior_mean"]["late_light"])
     width = np.array([w.theta_max_rad - w.theta_min_rad for w in rec.wedges])
