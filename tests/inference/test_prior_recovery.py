@@ -25,7 +25,7 @@ from tiny_model import (
     tiny_posterior,
 )
 
-from erti.inference.moves import BirthDeath, Relocate
+from erti.inference.moves import BirthDeath, Relocate, Turn
 from erti.inference.sampler import run_chain
 
 NUM_MOVES = 240_000
@@ -152,6 +152,21 @@ class _WrongRelocate(Relocate):
         return prop._replace(rows=rows)
 
 
+class _WrongTurn(Turn):
+    """A turn whose albedo map is not its own reverse: ``a' = a - log cos(phi')`` only."""
+
+    def propose(self, state, rng):
+        prop = super().propose(state, rng)
+        if prop is None:
+            return None
+        rows = prop.rows.copy()
+        old = state.wedge_rows(prop.wedge)
+        i = int(np.flatnonzero(rows[:, 3] != old[:, 3])[0])
+        phi_max = tiny_posterior().prior.orientation_max_rad
+        rows[i, 1] -= math.log(math.cos(phi_max * math.tanh(old[i, 3])))
+        return prop._replace(rows=rows)
+
+
 class _RelocateWithoutRatio(Relocate):
     """A relocate that forgets its proposal ratio log q(t) - log q(t')."""
 
@@ -163,14 +178,19 @@ class _RelocateWithoutRatio(Relocate):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("wrong", "statistic"),
-    [(_WrongRelocate, "log_albedo_mean"), (_RelocateWithoutRatio, "cell_sum")],
-    ids=["albedo-map-not-reversible", "proposal-ratio-forgotten"],
+    [
+        (_WrongRelocate, "log_albedo_mean"),
+        (_RelocateWithoutRatio, "cell_sum"),
+        (_WrongTurn, "log_albedo_mean"),
+    ],
+    ids=["albedo-map-not-reversible", "proposal-ratio-forgotten", "turn-not-reversible"],
 )
-def test_negative_control_wrong_relocate_fails(reference, wrong, statistic):
+def test_negative_control_wrong_relocate_or_turn_fails(reference, wrong, statistic):
     post = tiny_posterior()
     moves, weights = default_moves(post)
-    index = next(i for i, m in enumerate(moves) if isinstance(m, Relocate))
-    moves[index] = wrong(post)
+    base = Turn if issubclass(wrong, Turn) else Relocate
+    index = next(i for i, m in enumerate(moves) if type(m) is base)
+    moves[index] = wrong(0.5, post) if base is Turn else wrong(post)
     weights = list(weights)
     weights[index] = 0.6  # the wrong move must carry enough weight to show
     res = _run(moves, weights)

@@ -16,6 +16,7 @@ from erti.inference.moves import (
     Mark,
     Relocate,
     Shift,
+    Turn,
 )
 from erti.inference.posterior import LevelData, Posterior
 from erti.inference.prior import PriorParams
@@ -87,8 +88,9 @@ def default_moves(post: Posterior):
             CeilingJoint(0.3),
             Relocate(post),
             GroupMark([0.5, 0.3, 0.4]),
+            Turn(0.5, post),
         ],
-        [0.25, 0.2, 0.2, 0.3, 0.05, 0.05, 0.15, 0.15],
+        [0.25, 0.2, 0.2, 0.3, 0.05, 0.05, 0.15, 0.15, 0.15],
     )
 
 

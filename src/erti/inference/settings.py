@@ -158,6 +158,9 @@ class ReconstructionSettings:
         Probability that a mark move flips the orientation's sign instead of a step.
     ceiling_step_std : float
         Random-walk std of log ceiling height and log albedo.
+    turn_step_std : float
+        Random-walk std of the transformed orientation in the turn move
+        (:mod:`erti.inference.moves.turn`).
     candidate_floor : float
         Weight of the uniform part of the birth-range distribution (the rest follows
         the matched filter), keeping every range reachable.
@@ -190,6 +193,7 @@ class ReconstructionSettings:
             "ceiling_joint": 0.0,
             "relocate": 0.0,
             "group_mark": 0.0,
+            "turn": 0.0,
         }
     )
     thin: int = 2
@@ -236,6 +240,7 @@ class ReconstructionSettings:
     mark_step_std: float = 0.15
     mark_flip_probability: float = 0.1
     ceiling_step_std: float = 0.004
+    turn_step_std: float = 0.3
     candidate_floor: float = 0.05
 
     min_height_m: float = 0.1
@@ -357,6 +362,7 @@ class ReconstructionSettings:
             "dilate_offset_m",
             "mark_step_std",
             "ceiling_step_std",
+            "turn_step_std",
             "match_radius_m",
             "max_mean_loglik_loss",
         ):
