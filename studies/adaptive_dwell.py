@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _markers import write_between  # studies/_markers.py
 
 from erti.evaluate import evaluate
 from erti.io.read import read_measurement
@@ -159,16 +160,8 @@ def tables(rows: list[dict]) -> list[str]:
 
 
 def write_doc(path: Path, lines: list[str]) -> None:
-    """Replace the text between the ``adaptive-table`` markers of ``path``."""
-    start, end = "<!-- adaptive-table:start -->", "<!-- adaptive-table:end -->"
-    text = path.read_text(encoding="utf-8")
-    if start not in text or end not in text:
-        raise SystemExit(f"{path}: no {start} ... {end} markers")
-    head, rest = text.split(start, 1)
-    _, tail = rest.split(end, 1)
-    tmp = path.with_suffix(".md.tmp")
-    tmp.write_text(head + start + "\n" + "\n".join(lines) + "\n" + end + tail, encoding="utf-8")
-    tmp.replace(path)
+    """The study's tables between the page's ``adaptive-table`` markers."""
+    write_between(path, "adaptive-table", lines, "Live")
 
 
 def main() -> None:

@@ -38,6 +38,7 @@ import statistics
 from pathlib import Path
 
 import numpy as np
+from _markers import write_between  # studies/_markers.py
 
 from erti.batch import Manifest, run_batch
 from erti.batch.table import record_from_result
@@ -55,7 +56,6 @@ SEEDS = (0, 1, 2, 3)
 AGREE_M = 0.03
 RECOVER_M = 0.10
 TRUE_STEPS_M = (0.3, 0.6, 0.9)
-MARK_START, MARK_END = "<!-- dwell-table:start -->", "<!-- dwell-table:end -->"
 MAX_PNG_BYTES = 200_000
 
 
@@ -245,18 +245,8 @@ def figures(table, fig_dir: Path) -> list[str]:
 
 
 def write_doc(doc: Path, lines: list[str]) -> None:
-    text = (
-        doc.read_text(encoding="utf-8")
-        if doc.exists()
-        else f"# Dwell\n\n{MARK_START}\n{MARK_END}\n"
-    )
-    if MARK_START not in text or MARK_END not in text:
-        text += f"\n{MARK_START}\n{MARK_END}\n"
-    head, rest = text.split(MARK_START, 1)
-    _, tail = rest.split(MARK_END, 1)
-    new = head + MARK_START + "\n" + "\n".join(lines) + "\n" + MARK_END + tail
-    with atomic_path(doc) as tmp:
-        tmp.write_text(new, encoding="utf-8")
+    """The study's table and figures between the page's ``dwell-table`` markers."""
+    write_between(doc, "dwell-table", lines, "Dwell")
 
 
 def main() -> None:

@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _markers import read_between  # studies/_markers.py
 
 from erti.batch import Manifest, run_batch
 from erti.errors import ErtiError
@@ -131,12 +132,9 @@ OTHER_STUDIES = """## Other studies on the real data
 def _copied_section(docs_dir: Path, page: str, marker: str, title: str, intro: str) -> str:
     """The tables another study last wrote into ``docs_dir / page`` between its
     ``<!-- marker:start -->`` and ``<!-- marker:end -->``, under ``title``."""
-    path = docs_dir / page
-    text = path.read_text(encoding="utf-8") if path.is_file() else ""
-    start, end = f"<!-- {marker}:start -->", f"<!-- {marker}:end -->"
-    if start not in text or end not in text:
+    table = read_between(docs_dir / page, marker)
+    if table is None:
         return f"## {title}\n\nNot run (see [{page}]({page}))."
-    table = text[text.index(start) + len(start) : text.index(end)].strip()
     return f"## {title}\n\n{intro}\n\n{table}"
 
 
