@@ -27,7 +27,7 @@ from erti.inference.moves._kernels import (
 )
 from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
 
-__all__ = ["BirthDeath", "BirthDeathParams"]
+__all__ = ["BirthDeath", "BirthDeathParams", "candidate_distribution"]
 
 
 class BirthDeathParams(NamedTuple):
@@ -76,6 +76,27 @@ def birth_death_kernel(params, F, n, scalars, ctx, rng, scratch):
     return k, m, lr, 1
 
 
+def candidate_distribution(log_candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative and log birth-range distribution ``q_k`` of each wedge.
+
+    Parameters
+    ----------
+    log_candidates : ndarray of shape (L, G)
+        Unnormalised log weights of the range cells (``LevelData.log_candidates``).
+
+    Returns
+    -------
+    cdf, log_q : ndarrays of shape (L, G)
+        ``cdf[k, -1] == 1``; ``log_q`` normalised (``-inf`` where the weight is 0).
+    """
+    w = np.exp(np.asarray(log_candidates, dtype=float))
+    cdf = np.cumsum(w, axis=1)
+    cdf = cdf / cdf[:, -1:]
+    with np.errstate(divide="ignore"):
+        log_q = np.log(w / w.sum(axis=1, keepdims=True))
+    return np.ascontiguousarray(cdf), np.ascontiguousarray(log_q)
+
+
 class BirthDeath(KernelMove):
     """Add a facet at a candidate range, or remove one."""
 
@@ -86,8 +107,7 @@ class BirthDeath(KernelMove):
 
     def __init__(self, posterior) -> None:
         self.post = posterior
-        cdf = np.cumsum(np.exp(posterior.data.log_candidates), axis=1)
-        self.params = BirthDeathParams(np.ascontiguousarray(cdf / cdf[:, -1:]))
+        self.params = BirthDeathParams(candidate_distribution(posterior.data.log_candidates)[0])
 
     @property
     def cdf(self) -> np.ndarray:

@@ -39,6 +39,7 @@ import numpy as np
 
 from erti.inference.moves._kernels import locate, total_facets
 from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
+from erti.inference.moves.birth_death import candidate_distribution
 
 __all__ = ["Relocate", "RelocateParams", "log_facet_brightness"]
 
@@ -116,13 +117,7 @@ class Relocate(KernelMove):
 
     def __init__(self, posterior) -> None:
         self.post = posterior
-        q = np.exp(posterior.data.log_candidates)
-        q = q / q.sum(axis=1, keepdims=True)
-        cdf = np.cumsum(q, axis=1)
-        cdf = cdf / cdf[:, -1:]
-        with np.errstate(divide="ignore"):
-            log_q = np.log(q)
-        self.params = RelocateParams(np.ascontiguousarray(cdf), np.ascontiguousarray(log_q))
+        self.params = RelocateParams(*candidate_distribution(posterior.data.log_candidates))
 
     @classmethod
     def from_settings(cls, posterior, settings) -> Relocate:
