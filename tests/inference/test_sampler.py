@@ -59,22 +59,20 @@ def _assert_same_chain(a, b) -> None:
         )
 
 
+def _both_loops(post, start, moves, weights, num_moves, seed, **kw):
+    """The same chain (``run_chain``) from the Python loop and from the compiled loop."""
+    return tuple(
+        run_chain(post, start, moves, weights, num_moves, np.random.default_rng(seed),
+                  compiled=compiled, **kw)
+        for compiled in (False, True)
+    )  # fmt: skip
+
+
 def test_both_loops_same_whole_trace_prior_only():
     post = tiny_posterior()
     moves, weights = default_moves(post)
-    a, b = (
-        run_chain(
-            post,
-            post.empty_state(3.0, 2.0),
-            moves,
-            weights,
-            3000,
-            np.random.default_rng(3),
-            burn_in=100,
-            thin=50,
-            compiled=compiled,
-        )
-        for compiled in (False, True)
+    a, b = _both_loops(
+        post, post.empty_state(3.0, 2.0), moves, weights, 3000, 3, burn_in=100, thin=50
     )
     assert len(a.samples) == (3000 - 100) // 50
     assert a.trace_num_facets.max() > 0  # the chain did move
@@ -104,20 +102,7 @@ def small_room():
 def test_both_loops_same_whole_trace_with_likelihood(small_room):
     post, start, s = small_room
     moves, weights = build_moves(post, s)
-    a, b = (
-        run_chain(
-            post,
-            start,
-            moves,
-            weights,
-            1500,
-            np.random.default_rng(11),
-            burn_in=300,
-            thin=40,
-            compiled=compiled,
-        )
-        for compiled in (False, True)
-    )
+    a, b = _both_loops(post, start, moves, weights, 1500, 11, burn_in=300, thin=40)
     assert a.acceptance["ceiling"][0] > 0 and a.acceptance["birth"][1] > 0
     _assert_same_chain(a, b)
 
@@ -202,19 +187,8 @@ def test_a_new_move_runs_in_both_loops_and_samples_its_target():
     post = tiny_posterior()
     moves, weights = [HeightWalk(0.4)], [1.0]
     assert MOVES["test_height_walk"] is HeightWalk
-    a, b = (
-        run_chain(
-            post,
-            post.empty_state(3.0, 2.0),
-            moves,
-            weights,
-            40_000,
-            np.random.default_rng(2),
-            burn_in=500,
-            thin=10,
-            compiled=compiled,
-        )
-        for compiled in (False, True)
+    a, b = _both_loops(
+        post, post.empty_state(3.0, 2.0), moves, weights, 40_000, 2, burn_in=500, thin=10
     )
     _assert_same_chain(a, b)
     assert np.all(a.trace_ceiling[:, 1] == 2.0)  # the albedo never moves
@@ -323,11 +297,7 @@ def test_both_loops_same_trace_with_the_optional_moves(small_room):
     )
     moves, weights = build_moves(post, s2)
     assert {m.name for m in moves} >= {"relocate", "group_mark"}
-    a, b = (
-        run_chain(post, start, moves, weights, 1500, np.random.default_rng(4), burn_in=300,
-                  thin=40, compiled=compiled)
-        for compiled in (False, True)
-    )  # fmt: skip
+    a, b = _both_loops(post, start, moves, weights, 1500, 4, burn_in=300, thin=40)
     assert a.acceptance["relocate"][1] > 0 and sum(a.acceptance["group_orientation"]) > 0
     _assert_same_chain(a, b)
     final = a.final
