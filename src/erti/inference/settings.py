@@ -72,7 +72,9 @@ class ReconstructionSettings:
     anneal_temperature : float
         Annealed burn-in: the likelihood's temperature at the start of each level's
         burn-in, falling geometrically to 1 (:func:`erti.inference.sampler.run_chain`);
-        1 = no annealing. Recorded samples always come from the posterior.
+        1 = no annealing. Recorded samples always come from the posterior. Not applied
+        with replica exchange (``tempering_rungs > 1``, whose hot replicas do the
+        exploring) nor in ``erti live``'s window runs.
     anneal_fraction : float
         Fraction of each level's burn-in over which the temperature falls to 1.
 
