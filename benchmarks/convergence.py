@@ -18,15 +18,19 @@ loaded, kernels compiled) and prints, per file:
 * the smallest bulk ESS of the three per second of wall time and per idle-second.
 
 ``--set KEY=VALUE`` (repeatable) overrides a setting on top of the preset, to compare
-sampler options (e.g. ``--set chains=4``). Prints only; never asserts on time.
+sampler options (e.g. ``--set chains=4``). ``--seeds 0,1,2,3`` runs every file with each
+seed and ends with the medians over the runs of the worst R-hat, the smallest bulk ESS
+and the wall time (docs/inference.md, section 8.5). Prints only; never asserts on time.
 
-Run: ``.venv/bin/python benchmarks/convergence.py [--presets default,fast] [--files staircase]``.
+Run: ``.venv/bin/python benchmarks/convergence.py [--presets default,fast] [--files staircase]
+[--seeds 0,1] [--set KEY=VALUE]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -59,8 +63,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--presets", default="default,fast", help="comma-separated presets")
     parser.add_argument("--files", default="", help="comma-separated name filters (default all)")
     parser.add_argument("--set", action="append", default=[], help="KEY=VALUE setting override")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--seeds", default="0", help="comma-separated seeds; with several, a summary line"
+    )
     args = parser.parse_args(argv)
+    try:
+        seeds = [int(x) for x in args.seeds.split(",")]
+    except ValueError:
+        print(f"error: --seeds {args.seeds!r}: expected integers like 0,1,2", file=sys.stderr)
+        return 2
     paths = sorted(p for p in args.data.glob("*_30s.mat") if not p.name.startswith("reference"))
     if args.files:
         wanted = args.files.split(",")
@@ -90,12 +101,13 @@ def main(argv: list[str] | None = None) -> int:
         except ErtiError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        reconstruct(read_measurement(paths[0]), settings, seed=args.seed)  # warm-up
+        reconstruct(read_measurement(paths[0]), settings, seed=seeds[0])  # warm-up
         print(header)
-        for path in paths:
+        worst, smallest, walls = [], [], []
+        for path, seed in ((p, s) for p in paths for s in seeds):
             meas = read_measurement(path)
             t, c = time.perf_counter(), _cpu_s()
-            res = reconstruct(meas, settings, seed=args.seed)
+            res = reconstruct(meas, settings, seed=seed)
             wall, cpu = time.perf_counter() - t, _cpu_s() - c
             d, tm = res.diagnostics, res.timing
             nan = float("nan")
@@ -104,13 +116,23 @@ def main(argv: list[str] | None = None) -> int:
             least = min(e for e in ess if e == e) if any(e == e for e in ess) else float("nan")
             levels = "+".join(f"{s:.1f}" for s in tm["levels_s"])
             idle = tm["initialisation_cpu_s"] + sum(tm["levels_cpu_s"]) + tm["summary_cpu_s"]
+            worst.append(max((r for r in rhat if r == r), default=nan))
+            smallest.append(least)
+            walls.append(wall)
+            name = path.stem if len(seeds) == 1 else f"{path.stem} s{seed}"
             print(
-                f"{path.stem:22s} {preset:8s} "
+                f"{name:22s} {preset:8s} "
                 f"{' '.join(f'{r:5.2f}' for r in rhat):>17s} "
                 f"{' '.join(f'{e:6.0f}' for e in ess):>19s} "
                 f"{tm['initialisation_s']:5.2f} {levels:>11s} {tm['summary_s']:5.2f} "
                 f"{wall:5.1f} {cpu:5.1f} {idle:5.1f} {least / wall:6.1f} {least / idle:10.1f}",
                 flush=True,
+            )
+        if len(worst) > 1:
+            print(
+                f"summary {preset}: {len(worst)} runs, median max R-hat "
+                f"{statistics.median(worst):.2f}, median min bulk ESS "
+                f"{statistics.median(smallest):.1f}, median wall {statistics.median(walls):.1f} s"
             )
     return 0
 
