@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format clean browser llvm
+.PHONY: demo test test-tal lint format clean clean-cache browser llvm
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,15 @@ test: $(STAMP) browser llvm
 	$(BIN)/ruff format --check src tests benchmarks studies
 	$(BIN)/python -m pytest
 
+# The round trip through tal itself (erti[tal]). y-tal pins numpy < 2 (through nptyping),
+# so it gets its own environment, with erti installed as a wheel (its own numba cache).
+TALVENV := .venv-tal
+test-tal:
+	@test -x $(TALVENV)/bin/python || $(PYTHON) -m venv $(TALVENV)
+	$(TALVENV)/bin/python -m pip install --quiet --upgrade pip
+	$(TALVENV)/bin/python -m pip install --quiet '.[test,tal]'
+	ERTI_REQUIRE_TAL=1 $(TALVENV)/bin/python -m pytest -p no:cacheprovider tests/io/test_tal.py
+
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks studies
 	$(BIN)/ruff format --check src tests benchmarks studies
@@ -41,5 +50,10 @@ format: $(STAMP)
 	$(BIN)/ruff format src tests benchmarks studies
 	$(BIN)/ruff check --fix src tests benchmarks studies
 
-clean:
-	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .ruff_cache
+clean: clean-cache
+	rm -rf $(VENV) $(TALVENV) build dist src/*.egg-info .pytest_cache .ruff_cache
+
+# numba's on-disk cache is keyed by the caller's source file only: after editing a kernel
+# that a compiled caller in another file inlines (a move kernel, run_segment), clear it.
+clean-cache:
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -1,12 +1,16 @@
 """tal's HDF5 capture format: erti writes it, tal reads and rewrites it, erti reads it back.
 
-The round trip through tal itself needs ``y-tal`` (the optional ``[tal]`` extra); it is
-skipped where tal is not installed (y-tal pins numpy < 2 through nptyping, so it is not
-in the test environment; see docs/batch.md). The layout checks below need only h5py and
-compare against tal's field list as tal/io/capture_data.py defines it.
+The round trip through tal itself needs ``y-tal`` (the optional ``[tal]`` extra). y-tal
+pins numpy < 2 through nptyping, so it is not in the main test environment: there the
+round trip is skipped, and ``make test-tal`` (run by CI) runs this file in an
+environment of its own with ``ERTI_REQUIRE_TAL=1``, where a missing tal fails. The
+layout checks below need only h5py and compare against tal's field list as
+tal/io/capture_data.py defines it.
 """
 
 from __future__ import annotations
+
+import os
 
 import h5py
 import numpy as np
@@ -150,7 +154,10 @@ def test_tal_native_capture_without_erti_info(tmp_path):
 
 
 def test_round_trip_through_tal(tmp_path):
-    tal_io = pytest.importorskip("tal.io")
+    if os.environ.get("ERTI_REQUIRE_TAL") == "1":
+        import tal.io as tal_io  # make test-tal: tal must be there
+    else:
+        tal_io = pytest.importorskip("tal.io", reason="needs erti[tal]: run make test-tal")
     from tal.enums import HFormat
 
     meas = _measurement()
