@@ -28,12 +28,14 @@ from erti.io.read import read_measurement
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DATA = REPO_ROOT.parent / "shared" / "data" / "erti2020"
 SCENES = ("empty_room", "big_empty_room", "board", "mannequin", "mannequins", "staircase")
+_OFF = dict(pedestal=False, late_light=False, visible_shift=False, interreflection=False)
 VARIANTS = {
-    "none": dict(pedestal=False, late_light=False, visible_shift=False),
-    "pedestal": dict(pedestal=True, late_light=False, visible_shift=False),
-    "ped+late": dict(pedestal=True, late_light=True, visible_shift=False),
-    "ped+shift": dict(pedestal=True, late_light=False, visible_shift=True),
-    "all": dict(pedestal=True, late_light=True, visible_shift=True),
+    "none": _OFF,
+    "pedestal": {**_OFF, "pedestal": True},
+    "ped+late": {**_OFF, "pedestal": True, "late_light": True},
+    "ped+shift": {**_OFF, "pedestal": True, "visible_shift": True},
+    "ped+tail": {**_OFF, "pedestal": True, "interreflection": True},
+    "all": dict(pedestal=True, late_light=True, visible_shift=True, interreflection=True),
     "default": {},
 }
 

@@ -198,7 +198,12 @@ def _behind(result: Reconstruction, truth) -> tuple[int, int]:
 #: Files of the before/after table: every 30 s file and the staircase's other dwells.
 TERM_FILES = tuple(f"{s}_30s" for s in SCENES) + ("staircase_10s", "staircase_20s", "staircase_60s")
 #: The configuration "before": the facet model alone (issue 7's starting point).
-TERMS_OFF = {"pedestal": False, "late_light": False, "visible_shift": False}
+TERMS_OFF = {
+    "pedestal": False,
+    "late_light": False,
+    "visible_shift": False,
+    "interreflection": False,
+}
 #: Indices of the drawn (not surveyed) foam partitions in truth/staircase.yaml.
 FOAM_WALLS = (2, 3)
 FOAM_HEIGHT_M = 2.4384

@@ -59,6 +59,10 @@ def test_effects_are_validated():
         Acquisition.from_dict({"late_light_exponent": 1.0}, "scene.yaml")
     with pytest.raises(ErtiError, match="acquisition.visible_feature_range_m"):
         Acquisition(visible_feature_range_m=0.0)
+    with pytest.raises(ErtiError, match="acquisition.interreflection_fraction"):
+        Acquisition(interreflection_fraction=-0.2)
+    with pytest.raises(ErtiError, match="acquisition.interreflection_length_m"):
+        Acquisition.from_dict({"interreflection_length_m": 0.0}, "scene.yaml")
 
 
 def test_pedestal_fraction_recovered_and_not_invented(with_effects, without_effects):
@@ -100,7 +104,9 @@ def test_reconstruction_recovers_late_light_and_fits_like_the_simulation(
     the median amplitude ratio was 1.04-1.32. At 400 moves, the budget this test used
     before, it was 1.16-1.55 without and 1.27-1.92 with the annealed burn-in: wider than
     the tolerance, so the test measured the seed rather than the term."""
-    s = ReconstructionSettings(chains=1, pedestal=True, late_light=True, visible_shift=True)
+    s = ReconstructionSettings(
+        chains=1, pedestal=True, late_light=True, visible_shift=True, interreflection=False
+    )
     rec = reconstruct(with_effects, s, seed=0)
     late = np.array(rec.model["nuisance"]["posterior_mean"]["late_light"])
     width = np.array([w.theta_max_rad - w.theta_min_rad for w in rec.wedges])
@@ -149,9 +155,45 @@ def test_synthetic_2020_file_has_no_visible_feature(data_dir):
     "the term is off by default for this reason among others",
 )
 def test_late_light_not_invented_when_absent(without_effects):
-    s = ReconstructionSettings(iterations=400, chains=1, late_light=True)
+    s = ReconstructionSettings(iterations=400, chains=1, late_light=True, interreflection=False)
     rec0 = reconstruct(without_effects, s, seed=0)
     late0 = np.array(rec0.model["nuisance"]["posterior_mean"]["late_light"])
     width = np.array([w.theta_max_rad - w.theta_min_rad for w in rec0.wedges])
     truth = s.time_rebin * without_effects.dwell_s * LATE_A * width  # the level it would have
     assert abs(np.median(late0)) < 0.3 * np.median(truth)
+
+
+def test_interreflection_is_the_hidden_light_convolved_with_the_kernel(scene):
+    """The simulator's tail against numpy.convolve with the kernel written out."""
+    from erti.constants import SPEED_OF_LIGHT_M_PER_S
+    from erti.simulate import instrument_effects
+
+    s, a = scene
+    acq = dataclasses.replace(a, num_bins=400, interreflection_fraction=0.3)
+    rng = np.random.default_rng(0)
+    hidden = rng.uniform(0.0, 50.0, size=(3, acq.num_bins))
+    got = instrument_effects(s, acq, np.array([0.1, 0.2, 0.3]), hidden)
+    decay = np.exp(-SPEED_OF_LIGHT_M_PER_S * acq.bin_width_s / 2.0 / acq.interreflection_length_m)
+    j = np.arange(1, acq.num_bins)
+    kernel = np.concatenate([[0.0], (1.0 - decay) * decay ** (j - 1)])
+    for row in range(3):
+        want = 0.3 * np.convolve(hidden[row], kernel)[: acq.num_bins]
+        np.testing.assert_allclose(got[row], want, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fraction", [0.3, 0.0])
+def test_interreflection_recovered_and_not_invented(scene, fraction):
+    """Simulated with later-bounce light of 0.3 of the single bounce (or none), the
+    reconstruction's per-wedge tail amplitudes have their median at that size.
+
+    Measured (empty room, pedestal 0 or 0.33, seeds 0-1, one chain, default budget):
+    medians 0.277-0.301 for 0.3, 0.008-0.028 for none.
+    """
+    s, a = scene
+    acq = dataclasses.replace(a, interreflection_fraction=fraction, pedestal_fraction=PEDESTAL_F)
+    meas = simulate(s, acq, rng=1)
+    r = reconstruct(meas, ReconstructionSettings(interreflection=True, chains=1), seed=0)
+    amplitudes = r.model["nuisance"]["posterior_mean"]["interreflection"]
+    assert np.median(amplitudes) == pytest.approx(fraction, abs=0.06)
+    assert r.diagnostics["fit"]["chi2_per_dof"] < 1.03

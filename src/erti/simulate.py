@@ -117,6 +117,12 @@ class Acquisition:
     visible_delay_s : float
         Its delay at the last spot relative to the first (s), growing linearly over the
         scan.
+    interreflection_fraction : float
+        Light of later bounces as a fraction of each spot's hidden light, >= 0: the hidden
+        counts convolved with a causal exponential kernel of unit sum (the model's
+        interreflection tail, docs/model.md N.6).
+    interreflection_length_m : float
+        The kernel's decay length (m of range), > 0.
     """
 
     num_spots: int = 45
@@ -135,6 +141,8 @@ class Acquisition:
     visible_feature_counts_per_s: float = 0.0
     visible_feature_range_m: float = 3.04
     visible_delay_s: float = 0.0
+    interreflection_fraction: float = 0.0
+    interreflection_length_m: float = 1.5
 
     def __post_init__(self) -> None:
         self.validate()
@@ -194,6 +202,10 @@ class Acquisition:
         ):
             if not 0 <= number(key) <= 1e12:
                 raise bad(key, "in [0, 1e12]")
+        if not 0 <= number("interreflection_fraction") <= 10:
+            raise bad("interreflection_fraction", "in [0, 10]")
+        if not 0 < number("interreflection_length_m") <= 1e3:
+            raise bad("interreflection_length_m", "in (0, 1000] m")
         if not 2.0 <= number("late_light_exponent") <= 10.0:
             raise bad("late_light_exponent", "in [2, 10]")
         if not 0 < number("visible_feature_range_m") <= 1e3:
@@ -464,7 +476,9 @@ def instrument_effects(
       rising linearly from 0 at the ceiling height ``z_c`` to 1 at
       ``R_t = z_c + LATE_LIGHT_RAMP_M``, blurred by the IRF;
     * a visible-side return of ``dwell * V`` counts at range ``r_v``, delayed by
-      ``visible_delay_s * s / (S - 1)``, shaped by the IRF (Gaussian integrated over bins).
+      ``visible_delay_s * s / (S - 1)``, shaped by the IRF (Gaussian integrated over bins);
+    * interreflections ``rho * (kappa * hidden_s)``, ``kappa_j = (1 - a) a^(j - 1)`` for
+      ``j >= 1`` bins, ``a = exp(-c bin_width_s / 2 / length)``.
 
     Returns
     -------
@@ -497,6 +511,13 @@ def instrument_effects(
         )
         cdf = ndtr((edges_m[None, :] - centre[:, None]) / sigma_m)
         out += acq.dwell_s * acq.visible_feature_counts_per_s * np.diff(cdf, axis=1)
+    if acq.interreflection_fraction > 0:
+        from scipy.signal import lfilter
+
+        a = math.exp(-SPEED_OF_LIGHT_M_PER_S * acq.bin_width_s / 2.0 / acq.interreflection_length_m)
+        # s_t = a s_{t-1} + (1 - a) h_{t-1}: the kernel (1 - a) a^(j - 1), j >= 1
+        tail = lfilter([0.0, 1.0 - a], [1.0, -a], hidden_counts, axis=1)
+        out += acq.interreflection_fraction * tail
     return out
 
 

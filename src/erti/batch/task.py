@@ -95,7 +95,7 @@ def reduced_chi2(result: Reconstruction, measurement: Measurement) -> float:
     if not use.any():
         return float("nan")
     expected = float(gain) * u
-    nuisance = nuisance_part(result, measurement)  # the result's nuisance terms, if any
+    nuisance = nuisance_part(result, measurement, expected)  # the nuisance terms, if any
     if nuisance is not None and nuisance.shape == expected.shape:
         expected = expected + nuisance
     resid = (y - expected) ** 2 / var

@@ -215,6 +215,7 @@ def assemble(
     fit = post.fit_statistics(state)  # goodness of fit, nuisance terms at posterior mean
     ceiling_delta = ceiling_support(post, state)
     nuisance = prepared.levels[-1][1].nuisance
+    terms = (*nuisance.names, *(("interreflection",) if d.tail_std > 0 else ())) if nuisance else ()
     irf_fwhm = s.irf_fwhm_s if measurement.irf is None and s.irf_fwhm_s else None
     settings = s.to_dict()
     settings["seed"] = seed
@@ -232,11 +233,15 @@ def assemble(
         spots_left_out=(0,) if offset else (),
         extra={
             "nuisance": {
-                "terms": list(nuisance.names),
+                "terms": list(terms),
                 **nuisance.estimates,
+                **(
+                    {"interreflection_length_m": float(s.interreflection_length_m)}
+                    if d.tail_std > 0
+                    else {}
+                ),
                 "posterior_mean": {
-                    name: [float(x) for x in fit.nuisance[:, j]]
-                    for j, name in enumerate(nuisance.names)
+                    name: [float(x) for x in fit.nuisance[:, j]] for j, name in enumerate(terms)
                 },
             }
         }

@@ -164,6 +164,29 @@ def _fit_ceiling(
     return float(fine[j]), max(results[j][1], 0.0)
 
 
+def tail_fields(bin_width_s: float, settings) -> dict:
+    """The :class:`LevelData` fields of the interreflection tail (docs/model.md, N.6).
+
+    Parameters
+    ----------
+    bin_width_s : float
+        Analysis bin width (s).
+    settings : ReconstructionSettings
+
+    Returns
+    -------
+    dict
+        ``tail_decay`` (the kernel's factor per bin, ``exp(-c bin_width_s / 2 / length)``),
+        ``tail_mean`` (0) and ``tail_std`` (0 when the term is off).
+    """
+    length = settings.interreflection_length_m
+    return {
+        "tail_decay": math.exp(-SPEED_OF_LIGHT_M_PER_S * bin_width_s / 2.0 / length),
+        "tail_mean": 0.0,
+        "tail_std": float(settings.interreflection_prior_std) if settings.interreflection else 0.0,
+    }
+
+
 def prepare_level(
     meas: Measurement,
     settings: ReconstructionSettings,
@@ -327,6 +350,7 @@ def prepare_level(
         nuis_const=const,
         nuis_mean=np.ascontiguousarray(nuis.prior_mean),
         nuis_std=np.ascontiguousarray(nuis.prior_std),
+        **tail_fields(bw, settings),
     )
     guess = InitialGuess(float(ceil_h), float(ceil_albedo), facet_range, facet_albedo, nuis)
     return data, guess

@@ -84,6 +84,12 @@ class LevelData(NamedTuple):
         ``-1/2 mu_k' S_k^-1 mu_k - 1/2 log|S_k| - 1/2 log|A_k|`` (docs/model.md, N.3).
     nuis_mean, nuis_std : ndarray of shape (L, J)
         Prior ``mu_k`` and the square roots of the (diagonal) ``S_k``.
+    tail_decay : float
+        Interreflection tail (docs/model.md, N.6): the tail kernel's factor per analysis
+        bin, ``exp(-bin range / interreflection_length_m)``.
+    tail_mean, tail_std : float
+        Gaussian prior of every wedge's tail amplitude (the later bounces' light over the
+        single bounce's); ``tail_std = 0``: no tail term.
     """
 
     y: np.ndarray
@@ -109,6 +115,9 @@ class LevelData(NamedTuple):
     nuis_const: np.ndarray = np.zeros(0)
     nuis_mean: np.ndarray = np.zeros((0, 0))
     nuis_std: np.ndarray = np.zeros((0, 0))
+    tail_decay: float = 0.0
+    tail_mean: float = 0.0
+    tail_std: float = 0.0
 
     @property
     def num_nuisance(self) -> int:
@@ -136,6 +145,22 @@ def wedge_unchanged(F, n, newF, newn, k):
             if newF[k, i, c] != F[k, i, c]:
                 return False
     return True
+
+
+@numba.njit(cache=True)
+def tail_into(out, model, decay):
+    """The interreflection tail's column: ``model`` convolved with the causal kernel.
+
+    ``out_t = s_t``, ``s_t = decay s_{t-1} + (1 - decay) m_{t-1}``, ``s_0 = 0``: the
+    convolution with ``kappa_j = (1 - decay) decay^(j - 1)`` for ``j >= 1`` bins
+    (docs/model.md, N.6), whose sum is 1 (for an infinite axis), so an amplitude ``rho``
+    makes the tail ``rho`` times the single bounce's light.
+    """
+    s = 0.0
+    for t in range(model.shape[0]):
+        m = model[t]
+        out[t] = s
+        s = decay * s + (1.0 - decay) * m
 
 
 @numba.njit(cache=True)
@@ -174,6 +199,64 @@ def _nuisance_gain(bw, a_inv, b0, const, model, gain, scratch):
             row += a_inv[i, j] * scratch[j]
         q += scratch[i] * row
     return const + 0.5 * q
+
+
+_NO_BW = np.zeros((0, 1))
+_NO_AINV = np.zeros((0, 0))
+_NO_B0 = np.zeros(0)
+
+
+@numba.njit(cache=True, fastmath=True)
+def _tail_gain(bw, a_inv, b0, model, gain, y, w, decay, t_mean, t_std, work):
+    """The interreflection tail's part of the marginal log-likelihood (docs/model.md, N.6).
+
+    The tail's column ``c = gain kappa * u`` depends on the facets, so it joins the fixed
+    columns ``B`` here, per evaluation, by the Schur complement of ``A0 = B'WB + S^-1``:
+    ``1/2 (beta_c - v'A0^-1 b)^2 / sigma - 1/2 log sigma - 1/2 t_mean^2 / t_std^2 - log
+    t_std`` with ``v = B'Wc``, ``sigma = c'Wc + 1/t_std^2 - v'A0^-1 v``, ``beta_c = c'W(y -
+    gain u) + t_mean / t_std^2`` and ``b = b0 - gain (WB)'u``. ``work`` holds at least
+    ``3 J + T`` floats.
+    """
+    J = b0.shape[0]
+    T = model.shape[0]
+    bb = work[:J]
+    ab = work[J : 2 * J]
+    v = work[2 * J : 3 * J]
+    c = work[3 * J : 3 * J + T]
+    tail_into(c, model, decay)
+    cwc = 0.0
+    cwr = 0.0
+    for t in range(T):
+        gc = gain * c[t]
+        c[t] = gc
+        cwc += w[t] * gc * gc
+        cwr += w[t] * gc * (y[t] - gain * model[t])
+    for j in range(J):
+        acc_u = 0.0
+        acc_c = 0.0
+        for t in range(T):
+            acc_u += bw[j, t] * model[t]
+            acc_c += bw[j, t] * c[t]
+        bb[j] = b0[j] - gain * acc_u
+        v[j] = acc_c
+    vab = 0.0
+    vav = 0.0
+    for i in range(J):
+        row_b = 0.0
+        row_v = 0.0
+        for j in range(J):
+            row_b += a_inv[i, j] * bb[j]
+            row_v += a_inv[i, j] * v[j]
+        ab[i] = row_b
+        vab += v[i] * row_b
+        vav += v[i] * row_v
+    prec = 1.0 / (t_std * t_std)
+    sigma = cwc + prec - vav
+    beta_c = cwr + t_mean * prec
+    e = beta_c - vab
+    return (
+        0.5 * e * e / sigma - 0.5 * math.log(sigma) - 0.5 * t_mean * t_mean * prec - math.log(t_std)
+    )
 
 
 @numba.njit(cache=True)
@@ -223,11 +306,41 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
         model,
         work,
     )
-    if d.nuis_b0.shape[0] > 0 and d.nuis_b0.shape[1] > 0:
+    J = d.nuis_b0.shape[1] if d.nuis_b0.shape[0] > 0 else 0
+    if J > 0:
         # the forward model is done with ``work``: its head is free scratch here
         ll += _nuisance_gain(
             d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k], model, d.gain, work
         )
+    if d.tail_std > 0.0:
+        if J > 0:
+            ll += _tail_gain(
+                d.nuis_bw[k],
+                d.nuis_a_inv[k],
+                d.nuis_b0[k],
+                model,
+                d.gain,
+                d.y[k],
+                d.inv_var[k],
+                d.tail_decay,
+                d.tail_mean,
+                d.tail_std,
+                work,
+            )
+        else:
+            ll += _tail_gain(
+                _NO_BW,
+                _NO_AINV,
+                _NO_B0,
+                model,
+                d.gain,
+                d.y[k],
+                d.inv_var[k],
+                d.tail_decay,
+                d.tail_mean,
+                d.tail_std,
+                work,
+            )
     return ll
 
 
@@ -379,33 +492,64 @@ class Posterior:
                 )
             )
         mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
-        if self.data.num_nuisance == 0:
+        if self.data.num_nuisance == 0 and self.data.tail_std == 0:
             return self._skellam(k, mean)
         # Nuisance amplitudes profiled at their conditional (Gaussian-approximation)
-        # posterior mean; their Gaussian log prior is added (docs/model.md, N.4).
-        beta = self.nuisance_mean(k, mean)
-        d = self.data
-        total = mean + beta @ d.nuis_basis[k]
-        return self._skellam(k, total) + self._nuisance_log_prior(k, beta)
+        # posterior mean; their Gaussian log prior is added (docs/model.md, N.5).
+        basis, mu, std = self.nuisance_columns(k, mean)
+        beta = self._amplitudes(k, mean, basis, mu, std)
+        total = mean + beta @ basis
+        return self._skellam(k, total) - 0.5 * float(np.sum(((beta - mu) / std) ** 2))
 
-    def nuisance_mean(self, k: int, mean: np.ndarray) -> np.ndarray:
-        """Posterior mean ``A^-1 (B'W (y - mean) + S^-1 mu)`` of wedge ``k``'s nuisance
-        amplitudes given the facet model ``mean = gain * u`` (ndarray (T,)).
+    def nuisance_columns(
+        self, k: int, mean: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Wedge ``k``'s nuisance columns and their priors, given its facet model.
+
+        The fixed columns ``B_k`` and, with the interreflection tail on (docs/model.md,
+        N.6), its column ``kappa * mean``, which depends on the facet model ``mean = gain
+        * u`` (ndarray (T,)).
 
         Returns
         -------
-        ndarray of shape (J,)
+        basis : ndarray of shape (J', T)
+        prior_mean, prior_std : ndarrays of shape (J',)
         """
         d = self.data
-        if d.num_nuisance == 0:
-            return np.zeros(0)
-        b = d.nuis_b0[k] - d.nuis_bw[k] @ mean
-        return d.nuis_a_inv[k] @ b
+        J = d.num_nuisance
+        basis = [d.nuis_basis[k][j] for j in range(J)]
+        mu = [float(d.nuis_mean[k, j]) for j in range(J)]
+        std = [float(d.nuis_std[k, j]) for j in range(J)]
+        if d.tail_std > 0:
+            col = np.zeros(d.num_bins)
+            tail_into(col, np.ascontiguousarray(mean, dtype=float), d.tail_decay)
+            basis.append(col)
+            mu.append(d.tail_mean)
+            std.append(d.tail_std)
+        if not basis:
+            return np.zeros((0, d.num_bins)), np.zeros(0), np.zeros(0)
+        return np.array(basis), np.array(mu), np.array(std)
 
-    def _nuisance_log_prior(self, k: int, beta: np.ndarray) -> float:
-        """``-1/2 sum_j (beta_j - mu_kj)^2 / s_kj^2``."""
-        d = self.data
-        return float(-0.5 * np.sum(((beta - d.nuis_mean[k]) / d.nuis_std[k]) ** 2))
+    def _amplitudes(self, k, mean, basis, mu, std) -> np.ndarray:
+        """``A^-1 (B'W (y - mean) + S^-1 mu)``, ``A = B'WB + S^-1`` (the posterior mean)."""
+        if basis.shape[0] == 0:
+            return np.zeros(0)
+        w = self.data.inv_var[k]
+        wb = basis * w
+        a = wb @ basis.T + np.diag(1.0 / std**2)
+        b = wb @ (self.data.y[k] - mean) + mu / std**2
+        return np.linalg.solve(a, b)
+
+    def nuisance_mean(self, k: int, mean: np.ndarray) -> np.ndarray:
+        """Posterior mean of wedge ``k``'s nuisance amplitudes given the facet model
+        ``mean = gain * u`` (ndarray (T,)), in the order of :meth:`nuisance_columns`.
+
+        Returns
+        -------
+        ndarray of shape (J',)
+        """
+        basis, mu, std = self.nuisance_columns(k, mean)
+        return self._amplitudes(k, mean, basis, mu, std)
 
     def wedge_fit(
         self, k: int, rows: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
@@ -415,14 +559,15 @@ class Posterior:
         Returns
         -------
         expected : ndarray of shape (T,)
-            ``gain u_k + B_k beta_hat`` (counts).
-        beta : ndarray of shape (J,)
+            ``gain u_k + B_k beta_hat`` (counts; the tail's column included).
+        beta : ndarray of shape (J',)
             The nuisance amplitudes' posterior mean.
         """
         mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
-        beta = self.nuisance_mean(k, mean)
+        basis, mu, std = self.nuisance_columns(k, mean)
+        beta = self._amplitudes(k, mean, basis, mu, std)
         if beta.size:
-            mean = mean + beta @ self.data.nuis_basis[k]
+            mean = mean + beta @ basis
         return mean, beta
 
     def _geometry(self, k: int, ceiling_height_m: float, ceiling_albedo: float) -> tuple:
@@ -462,7 +607,7 @@ class Posterior:
         """Per-wedge chi^2, degrees of freedom and normalised residuals of ``state``."""
         d = self.data
         L, T = d.y.shape
-        J = d.num_nuisance
+        J = d.num_nuisance + (1 if d.tail_std > 0 else 0)
         chi2, dof = np.zeros(L), np.zeros(L)
         resid, beta = np.zeros((L, T)), np.zeros((L, J))
         for k in range(L):

@@ -116,6 +116,15 @@ class ReconstructionSettings:
         The derivative of the visible-side light per wedge (the visible scene's
         per-spot delay), prior centred on the delays measured on the histograms. Off by
         default: it changes chi^2/dof by < 0.001 where measured.
+    interreflection : bool
+        Light of later bounces: per wedge, the wedge's own single-bounce light convolved
+        with a causal exponential kernel (docs/model.md, N.6), its amplitude marginalised
+        analytically. On by default: chi^2/dof falls on all nine 2020 files compared
+        (the 30 s files and the staircase's dwells) and the ceiling comes lower.
+    interreflection_length_m : float
+        The kernel's decay length (m of range).
+    interreflection_prior_std : float
+        Prior std of the amplitude (prior mean 0: no later bounces).
 
     Prior (marked point process, docs/inference.md section 3)
     ------------------------------------------------------
@@ -217,6 +226,9 @@ class ReconstructionSettings:
     pedestal: bool = True
     late_light: bool = False
     visible_shift: bool = False
+    interreflection: bool = True
+    interreflection_length_m: float = 1.5
+    interreflection_prior_std: float = 0.5
 
     facets_per_wedge: float = 1.0
     area_interaction: float = 2.0
@@ -343,7 +355,13 @@ class ReconstructionSettings:
         if number("anneal_fraction"):
             need(0 <= self.anneal_fraction <= 1, "anneal_fraction", "in [0, 1]")
         need(self.likelihood in ("gaussian", "skellam"), "likelihood", "'gaussian' or 'skellam'")
-        for key in ("drop_corrupted_first_wedge", "pedestal", "late_light", "visible_shift"):
+        for key in (
+            "drop_corrupted_first_wedge",
+            "pedestal",
+            "late_light",
+            "visible_shift",
+            "interreflection",
+        ):
             need(isinstance(getattr(self, key), bool), key, "true or false")
         for key in (
             "facets_per_wedge",
@@ -367,6 +385,8 @@ class ReconstructionSettings:
             "turn_step_std",
             "match_radius_m",
             "max_mean_loglik_loss",
+            "interreflection_length_m",
+            "interreflection_prior_std",
         ):
             value = getattr(self, key)
             need(

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from erti.inference.init import _ceiling_fit_score, wall_templates
+from erti.inference.init import _ceiling_fit_score, tail_fields, wall_templates
 from erti.inference.levels import build_moves, build_posterior
 from erti.inference.nuisance import build_nuisance, marginal_terms
 from erti.inference.posterior import LevelData, Posterior
@@ -192,7 +192,8 @@ def nuisance_fields(counts, y, inv_var, gate, centres_m, bin_width_s, irf, setti
     -------
     dict
         ``nuis_basis``, ``nuis_bw``, ``nuis_a_inv``, ``nuis_b0``, ``nuis_const``,
-        ``nuis_mean``, ``nuis_std``; and ``fixed`` (L, T), the prior-mean nuisance signal
+        ``nuis_mean``, ``nuis_std``, the tail's ``tail_decay``, ``tail_mean``, ``tail_std``;
+        and ``fixed`` (L, T), the prior-mean nuisance signal
         the initial estimates remove from ``y``.
     """
     s = settings
@@ -218,4 +219,5 @@ def nuisance_fields(counts, y, inv_var, gate, centres_m, bin_width_s, irf, setti
         "nuis_mean": np.ascontiguousarray(nuis.prior_mean),
         "nuis_std": np.ascontiguousarray(nuis.prior_std),
         "fixed": np.einsum("lj,ljt->lt", nuis.prior_mean, nuis.basis),
+        **tail_fields(bin_width_s, s),
     }

@@ -93,13 +93,17 @@ def model_transients(
     return out
 
 
-def nuisance_part(result: Reconstruction, measurement: Measurement) -> np.ndarray | None:
+def nuisance_part(
+    result: Reconstruction, measurement: Measurement, facet_model: np.ndarray | None = None
+) -> np.ndarray | None:
     """The nuisance terms at their posterior means (counts), shape (num_wedges, num_bins).
 
     Rebuilds the fine level's nuisance columns (:mod:`erti.inference.nuisance`) from the
     measurement with the result's settings, gain and ceiling, and weights them with
-    ``result.model["nuisance"]["posterior_mean"]``. ``None`` if the result has no
-    nuisance terms (or was made by a version without them).
+    ``result.model["nuisance"]["posterior_mean"]``. The interreflection tail's column is
+    the facet model (``facet_model``, counts, shape (num_wedges, num_bins)) convolved with
+    the tail's kernel (docs/model.md, N.6). ``None`` if the result has no nuisance terms
+    (or was made by a version without them), or has the tail and no ``facet_model``.
     """
     from erti.inference.init import prepare_level
     from erti.inference.settings import ReconstructionSettings
@@ -124,12 +128,26 @@ def nuisance_part(result: Reconstruction, measurement: Measurement) -> np.ndarra
         gain=float(result.model["gain"]),
         ceiling=(result.ceiling.height_m, result.ceiling.albedo),
     )
-    if guess.nuisance is None or list(guess.nuisance.names) != names:
+    fixed = [n for n in names if n != "interreflection"]
+    if guess.nuisance is None or list(guess.nuisance.names) != fixed:
         return None
-    beta = np.array([means[n] for n in names], dtype=float).T  # (L, J)
-    if beta.shape[0] != data.num_wedges:
-        return None
-    return np.einsum("lj,ljt->lt", beta, data.nuis_basis)
+    out = np.zeros(data.y.shape)
+    if fixed:
+        beta = np.array([means[n] for n in fixed], dtype=float).T  # (L, J)
+        if beta.shape[0] != data.num_wedges:
+            return None
+        out += np.einsum("lj,ljt->lt", beta, data.nuis_basis)
+    if "interreflection" in names:
+        from erti.inference.posterior import tail_into
+
+        rho = np.asarray(means["interreflection"], dtype=float)
+        if facet_model is None or facet_model.shape != out.shape or rho.shape[0] != out.shape[0]:
+            return None
+        col = np.zeros(out.shape[1])
+        for k in range(out.shape[0]):
+            tail_into(col, np.ascontiguousarray(facet_model[k], dtype=float), data.tail_decay)
+            out[k] += rho[k] * col
+    return out
 
 
 def _weighted_gain(y: np.ndarray, variance: np.ndarray, transient: np.ndarray) -> float:
@@ -185,7 +203,7 @@ def plot_fit(
         gain = float(gain_value)
         gain_note = f"gain {gain:.4g} counts m^2 (from the result)"
     expected = gain * transients
-    nuisance = nuisance_part(result, measurement) if gain_value is not None else None
+    nuisance = nuisance_part(result, measurement, expected) if gain_value is not None else None
     if nuisance is not None and nuisance.shape == expected.shape:
         expected = expected + nuisance
     sigma_all = np.sqrt(np.clip(var, 1.0, None))
