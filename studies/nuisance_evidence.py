@@ -35,6 +35,18 @@ VARIANTS = {
     "ped+late": {**_OFF, "pedestal": True, "late_light": True},
     "ped+shift": {**_OFF, "pedestal": True, "visible_shift": True},
     "ped+tail": {**_OFF, "pedestal": True, "interreflection": True},
+    "ped+tail-0.75m": {
+        **_OFF,
+        "pedestal": True,
+        "interreflection": True,
+        "interreflection_length_m": 0.75,
+    },
+    "ped+tail-3m": {
+        **_OFF,
+        "pedestal": True,
+        "interreflection": True,
+        "interreflection_length_m": 3.0,
+    },
     "all": dict(pedestal=True, late_light=True, visible_shift=True, interreflection=True),
     "default": {},
 }
