@@ -2,7 +2,8 @@
 
 Times :func:`erti.inference.posterior.wedge_loglik_compiled` on staircase_30s's fine level
 (wedge 14, two facets and the ceiling) inside numba, with J = 0 (no nuisance terms),
-1 (the default pedestal) and 3 (pedestal, visible shift, late light) columns; the three
+1 (the pedestal), the default (pedestal and the interreflection tail, whose column is
+built at every call) and 3 (pedestal, visible shift, late light) fixed columns; the
 variants run alternately, 7 rounds of 20 000 calls each, and the medians are printed.
 
 Run: ``.venv/bin/python benchmarks/nuisance.py``. Prints only; never asserts on time.
@@ -37,10 +38,12 @@ def _loop(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, work, n):
 
 def main() -> None:
     meas = read_measurement(DATA / "staircase_30s.mat")
+    off = dict(interreflection=False)
     variants = {
-        "J=0": dict(pedestal=False),
-        "J=1 (pedestal)": dict(pedestal=True),
-        "J=3 (all terms)": dict(pedestal=True, late_light=True, visible_shift=True),
+        "J=0": dict(pedestal=False, **off),
+        "J=1 (pedestal)": dict(pedestal=True, **off),
+        "default (+tail)": dict(pedestal=True, interreflection=True),
+        "J=3 (fixed)": dict(pedestal=True, late_light=True, visible_shift=True, **off),
     }
     levels = {
         name: prepare_level(meas, ReconstructionSettings(**kw))[0] for name, kw in variants.items()

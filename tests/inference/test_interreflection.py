@@ -24,31 +24,37 @@ from erti.inference.run import build_posterior
 from erti.inference.settings import ReconstructionSettings
 
 DECAY = 0.93
+#: A gate efficiency: 1 inside, ramps at both ends, 0 outside.
+EFF = np.clip(np.minimum(np.arange(50) - 2.0, 46.0 - np.arange(50)) / 3.0, 0.0, 1.0)
 
 
-def _kernel_column(m: np.ndarray, decay: float) -> np.ndarray:
-    """``sum_{j >= 1} (1 - decay) decay^(j - 1) m[t - j]``, by numpy.convolve."""
+def _kernel_column(m: np.ndarray, decay: float, eff: np.ndarray | None = None) -> np.ndarray:
+    """``eff_t sum_{j >= 1} (1 - decay) decay^(j - 1) m[t - j]``, by numpy.convolve."""
     j = np.arange(1, m.size + 1)
     kernel = np.concatenate([[0.0], (1 - decay) * decay ** (j[:-1] - 1)])
-    return np.convolve(m, kernel)[: m.size]
+    out = np.convolve(m, kernel)[: m.size]
+    return out if eff is None else out * eff
 
 
 def test_tail_column_is_the_causal_exponential_convolution():
     rng = np.random.default_rng(0)
     m = rng.uniform(0, 5, size=300)
     out = np.zeros_like(m)
-    tail_into(out, m, DECAY)
+    tail_into(out, m, DECAY, np.zeros(0))
     np.testing.assert_allclose(out, _kernel_column(m, DECAY), rtol=1e-12, atol=1e-12)
+    eff = rng.uniform(0, 1, size=m.size)
+    tail_into(out, m, DECAY, eff)
+    np.testing.assert_allclose(out, _kernel_column(m, DECAY, eff), rtol=1e-12, atol=1e-12)
     # the kernel sums to one: a long constant input gives a tail equal to it
     flat = np.ones(2000)
-    tail_into(out := np.zeros_like(flat), flat, DECAY)
+    tail_into(out := np.zeros_like(flat), flat, DECAY, np.zeros(0))
     assert out[-1] == pytest.approx(1.0, rel=1e-12)
     assert out[0] == 0.0  # causal: nothing before the light arrives
 
 
 def _with_tail(post, *, mean: float, std: float, no_fixed: bool = False):
     d = post.data
-    changes = {"tail_decay": DECAY, "tail_mean": mean, "tail_std": std}
+    changes = {"tail_decay": DECAY, "tail_mean": mean, "tail_std": std, "tail_efficiency": EFF}
     if no_fixed:
         defaults = LevelData._field_defaults
         changes.update({f: defaults[f] for f in defaults if f.startswith("nuis_")})
@@ -62,7 +68,7 @@ def test_marginal_with_tail_matches_dense_multivariate_normal(J):
     post = _with_tail(post, mean=0.2, std=0.4, no_fixed=J == 0)
     d = post.data
     m = _model()
-    c = _kernel_column(m, DECAY)
+    c = _kernel_column(m, DECAY, EFF)
     for k in range(L):
         cols = [basis[k][j] for j in range(J)] + [c]
         means = [mu[k][j] for j in range(J)] + [0.2]
@@ -88,7 +94,8 @@ def test_fit_statistics_estimate_the_tail_amplitude():
     rng = np.random.default_rng(9)
     post, basis, mu, std = _posterior(1, rng)
     m = _model()
-    y = m + 0.4 * _kernel_column(m, DECAY) + mu[:, :1] * basis[:, 0] + 2 * rng.standard_normal(T)
+    c = _kernel_column(m, DECAY, EFF)
+    y = m + 0.4 * c + mu[:, :1] * basis[:, 0] + 2 * rng.standard_normal(T)
     d = post.data._replace(y=y, inv_var=np.full((L, T), 1 / 4.0))
     from erti.inference.nuisance import marginal_terms
 
@@ -98,7 +105,6 @@ def test_fit_statistics_estimate_the_tail_amplitude():
     F = np.zeros((L, post.capacity, 4))
     F[:, 0] = ROWS[0]
     fit = post.fit_statistics(post.make_state(F, np.ones(L, np.int64), 0.0, 0.0))
-    c = _kernel_column(m, DECAY)
     for k in range(L):
         W = post.data.inv_var[k]
         B = np.array([basis[k][0], c])

@@ -26,7 +26,12 @@ import numpy as np
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
 from erti.forward import gaussian_irf, model_into, wedge_transient, work_size
-from erti.inference.nuisance import NuisanceBasis, build_nuisance, marginal_terms
+from erti.inference.nuisance import (
+    NuisanceBasis,
+    build_nuisance,
+    gate_efficiency,
+    marginal_terms,
+)
 from erti.inference.posterior import LevelData
 from erti.inference.settings import ReconstructionSettings
 from erti.measurement import Measurement
@@ -164,7 +169,7 @@ def _fit_ceiling(
     return float(fine[j]), max(results[j][1], 0.0)
 
 
-def tail_fields(bin_width_s: float, settings) -> dict:
+def tail_fields(bin_width_s: float, settings, efficiency: np.ndarray) -> dict:
     """The :class:`LevelData` fields of the interreflection tail (docs/model.md, N.6).
 
     Parameters
@@ -172,18 +177,21 @@ def tail_fields(bin_width_s: float, settings) -> dict:
     bin_width_s : float
         Analysis bin width (s).
     settings : ReconstructionSettings
+    efficiency : ndarray of shape (T,)
+        The gate's relative efficiency (:func:`erti.inference.nuisance.gate_efficiency`).
 
     Returns
     -------
     dict
         ``tail_decay`` (the kernel's factor per bin, ``exp(-c bin_width_s / 2 / length)``),
-        ``tail_mean`` (0) and ``tail_std`` (0 when the term is off).
+        ``tail_mean`` (0), ``tail_std`` (0 when the term is off) and ``tail_efficiency``.
     """
     length = settings.interreflection_length_m
     return {
         "tail_decay": math.exp(-SPEED_OF_LIGHT_M_PER_S * bin_width_s / 2.0 / length),
         "tail_mean": 0.0,
         "tail_std": float(settings.interreflection_prior_std) if settings.interreflection else 0.0,
+        "tail_efficiency": np.ascontiguousarray(efficiency, dtype=float),
     }
 
 
@@ -350,7 +358,7 @@ def prepare_level(
         nuis_const=const,
         nuis_mean=np.ascontiguousarray(nuis.prior_mean),
         nuis_std=np.ascontiguousarray(nuis.prior_std),
-        **tail_fields(bw, settings),
+        **tail_fields(bw, settings, gate_efficiency(m.counts, gate, centres_m)),
     )
     guess = InitialGuess(float(ceil_h), float(ceil_albedo), facet_range, facet_albedo, nuis)
     return data, guess

@@ -120,6 +120,18 @@ def _gate_efficiency(counts, gate, window):
     return np.where(gate, np.clip(total / level, 0.0, 1.0), 0.0)
 
 
+def gate_efficiency(counts: np.ndarray, gate: np.ndarray, centres_m: np.ndarray) -> np.ndarray:
+    """The gate's relative efficiency per bin, ndarray of shape (T,) (eq. N.1).
+
+    :func:`_gate_efficiency` with the pre-hidden window of the pedestal; without bins in
+    that window, the gate itself (1 inside, 0 outside).
+    """
+    window = gate & (centres_m >= PRE_HIDDEN_WINDOW_M[0]) & (centres_m <= PRE_HIDDEN_WINDOW_M[1])
+    if window.sum() < 2:
+        return np.ascontiguousarray(gate, dtype=float)
+    return np.ascontiguousarray(_gate_efficiency(counts, gate, window))
+
+
 def _pedestal(y, inv_var, gate, centres_m, counts):
     """Pedestal column, prior and the fitted fraction (None if not estimable)."""
     window = gate & (centres_m >= PRE_HIDDEN_WINDOW_M[0]) & (centres_m <= PRE_HIDDEN_WINDOW_M[1])

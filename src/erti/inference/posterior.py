@@ -90,6 +90,9 @@ class LevelData(NamedTuple):
     tail_mean, tail_std : float
         Gaussian prior of every wedge's tail amplitude (the later bounces' light over the
         single bounce's); ``tail_std = 0``: no tail term.
+    tail_efficiency : ndarray of shape (T,)
+        The detector gate's relative efficiency (eq. N.1), which the tail's light passes
+        like all light; shape (0,): 1 everywhere.
     """
 
     y: np.ndarray
@@ -118,6 +121,7 @@ class LevelData(NamedTuple):
     tail_decay: float = 0.0
     tail_mean: float = 0.0
     tail_std: float = 0.0
+    tail_efficiency: np.ndarray = np.zeros(0)
 
     @property
     def num_nuisance(self) -> int:
@@ -148,18 +152,20 @@ def wedge_unchanged(F, n, newF, newn, k):
 
 
 @numba.njit(cache=True)
-def tail_into(out, model, decay):
+def tail_into(out, model, decay, efficiency):
     """The interreflection tail's column: ``model`` convolved with the causal kernel.
 
-    ``out_t = s_t``, ``s_t = decay s_{t-1} + (1 - decay) m_{t-1}``, ``s_0 = 0``: the
+    ``out_t = e_t s_t``, ``s_t = decay s_{t-1} + (1 - decay) m_{t-1}``, ``s_0 = 0``: the
     convolution with ``kappa_j = (1 - decay) decay^(j - 1)`` for ``j >= 1`` bins
     (docs/model.md, N.6), whose sum is 1 (for an infinite axis), so an amplitude ``rho``
-    makes the tail ``rho`` times the single bounce's light.
+    makes the tail ``rho`` times the single bounce's light; ``e`` the gate's efficiency
+    (``efficiency``, or 1 where it has shape (0,)).
     """
     s = 0.0
+    gated = efficiency.shape[0] == model.shape[0]
     for t in range(model.shape[0]):
         m = model[t]
-        out[t] = s
+        out[t] = s * efficiency[t] if gated else s
         s = decay * s + (1.0 - decay) * m
 
 
@@ -207,7 +213,7 @@ _NO_B0 = np.zeros(0)
 
 
 @numba.njit(cache=True, fastmath=True)
-def _tail_gain(bw, a_inv, b0, model, gain, y, w, decay, t_mean, t_std, work):
+def _tail_gain(bw, a_inv, b0, model, gain, y, w, decay, eff, t_mean, t_std, work):
     """The interreflection tail's part of the marginal log-likelihood (docs/model.md, N.6).
 
     The tail's column ``c = gain kappa * u`` depends on the facets, so it joins the fixed
@@ -223,7 +229,7 @@ def _tail_gain(bw, a_inv, b0, model, gain, y, w, decay, t_mean, t_std, work):
     ab = work[J : 2 * J]
     v = work[2 * J : 3 * J]
     c = work[3 * J : 3 * J + T]
-    tail_into(c, model, decay)
+    tail_into(c, model, decay, eff)
     cwc = 0.0
     cwr = 0.0
     for t in range(T):
@@ -323,6 +329,7 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
                 d.y[k],
                 d.inv_var[k],
                 d.tail_decay,
+                d.tail_efficiency,
                 d.tail_mean,
                 d.tail_std,
                 work,
@@ -337,6 +344,7 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
                 d.y[k],
                 d.inv_var[k],
                 d.tail_decay,
+                d.tail_efficiency,
                 d.tail_mean,
                 d.tail_std,
                 work,
@@ -522,7 +530,7 @@ class Posterior:
         std = [float(d.nuis_std[k, j]) for j in range(J)]
         if d.tail_std > 0:
             col = np.zeros(d.num_bins)
-            tail_into(col, np.ascontiguousarray(mean, dtype=float), d.tail_decay)
+            tail_into(col, np.ascontiguousarray(mean, dtype=float), d.tail_decay, d.tail_efficiency)
             basis.append(col)
             mu.append(d.tail_mean)
             std.append(d.tail_std)

@@ -15,7 +15,7 @@ import numpy as np
 
 from erti.inference.init import _ceiling_fit_score, tail_fields, wall_templates
 from erti.inference.levels import build_moves, build_posterior
-from erti.inference.nuisance import build_nuisance, marginal_terms
+from erti.inference.nuisance import build_nuisance, gate_efficiency, marginal_terms
 from erti.inference.posterior import LevelData, Posterior
 from erti.inference.sampler import ChainResult, run_chain
 from erti.inference.settings import ReconstructionSettings, load_settings
@@ -219,5 +219,5 @@ def nuisance_fields(counts, y, inv_var, gate, centres_m, bin_width_s, irf, setti
         "nuis_mean": np.ascontiguousarray(nuis.prior_mean),
         "nuis_std": np.ascontiguousarray(nuis.prior_std),
         "fixed": np.einsum("lj,ljt->lt", nuis.prior_mean, nuis.basis),
-        **tail_fields(bin_width_s, s),
+        **tail_fields(bin_width_s, s, gate_efficiency(counts, gate, centres_m)),
     }

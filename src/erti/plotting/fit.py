@@ -145,7 +145,8 @@ def nuisance_part(
             return None
         col = np.zeros(out.shape[1])
         for k in range(out.shape[0]):
-            tail_into(col, np.ascontiguousarray(facet_model[k], dtype=float), data.tail_decay)
+            model_k = np.ascontiguousarray(facet_model[k], dtype=float)
+            tail_into(col, model_k, data.tail_decay, data.tail_efficiency)
             out[k] += rho[k] * col
     return out
 
