@@ -214,14 +214,14 @@ _NO_B0 = np.zeros(0)
 
 @numba.njit(cache=True, fastmath=True)
 def _tail_gain(bw, a_inv, b0, model, gain, y, w, decay, eff, t_mean, t_std, work):
-    """The interreflection tail's part of the marginal log-likelihood (docs/model.md, N.6).
+    """The interreflection tail's part of the marginal log-likelihood (N.6-N.7).
 
-    The tail's column ``c = gain kappa * u`` depends on the facets, so it joins the fixed
-    columns ``B`` here, per evaluation, by the Schur complement of ``A0 = B'WB + S^-1``:
-    ``1/2 (beta_c - v'A0^-1 b)^2 / sigma - 1/2 log sigma - 1/2 t_mean^2 / t_std^2 - log
-    t_std`` with ``v = B'Wc``, ``sigma = c'Wc + 1/t_std^2 - v'A0^-1 v``, ``beta_c = c'W(y -
-    gain u) + t_mean / t_std^2`` and ``b = b0 - gain (WB)'u``. ``work`` holds at least
-    ``3 J + T`` floats.
+    Added to :func:`_nuisance_gain`'s part. The tail's column ``c = e gain kappa * u``
+    depends on the facets, so it joins the fixed columns ``B`` here, per evaluation, by
+    the Schur complement of ``A0 = B'WB + S^-1``: ``1/2 (beta_c - v'A0^-1 b)^2 / sigma -
+    1/2 log sigma - 1/2 t_mean^2 / t_std^2 - log t_std`` with ``b = b0 - gain (WB)'u``,
+    ``v = B'Wc``, ``sigma = c'Wc + 1/t_std^2 - v'A0^-1 v`` and ``beta_c = c'W(y - gain u)
+    + t_mean / t_std^2``. ``work`` holds at least ``3 J + T`` floats.
     """
     J = b0.shape[0]
     T = model.shape[0]
@@ -258,11 +258,9 @@ def _tail_gain(bw, a_inv, b0, model, gain, y, w, decay, eff, t_mean, t_std, work
         vav += v[i] * row_v
     prec = 1.0 / (t_std * t_std)
     sigma = cwc + prec - vav
-    beta_c = cwr + t_mean * prec
-    e = beta_c - vab
-    return (
-        0.5 * e * e / sigma - 0.5 * math.log(sigma) - 0.5 * t_mean * t_mean * prec - math.log(t_std)
-    )
+    e = cwr + t_mean * prec - vab
+    tail = 0.5 * e * e / sigma - 0.5 * math.log(sigma) - 0.5 * t_mean * t_mean * prec
+    return tail - math.log(t_std)
 
 
 @numba.njit(cache=True)
@@ -313,42 +311,30 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
         work,
     )
     J = d.nuis_b0.shape[1] if d.nuis_b0.shape[0] > 0 else 0
+    # the forward model is done with ``work``: its head is free scratch here
     if J > 0:
-        # the forward model is done with ``work``: its head is free scratch here
         ll += _nuisance_gain(
             d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k], model, d.gain, work
         )
     if d.tail_std > 0.0:
         if J > 0:
-            ll += _tail_gain(
-                d.nuis_bw[k],
-                d.nuis_a_inv[k],
-                d.nuis_b0[k],
-                model,
-                d.gain,
-                d.y[k],
-                d.inv_var[k],
-                d.tail_decay,
-                d.tail_efficiency,
-                d.tail_mean,
-                d.tail_std,
-                work,
-            )
+            bw, a_inv, b0 = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k]
         else:
-            ll += _tail_gain(
-                _NO_BW,
-                _NO_AINV,
-                _NO_B0,
-                model,
-                d.gain,
-                d.y[k],
-                d.inv_var[k],
-                d.tail_decay,
-                d.tail_efficiency,
-                d.tail_mean,
-                d.tail_std,
-                work,
-            )
+            bw, a_inv, b0 = _NO_BW, _NO_AINV, _NO_B0
+        ll += _tail_gain(
+            bw,
+            a_inv,
+            b0,
+            model,
+            d.gain,
+            d.y[k],
+            d.inv_var[k],
+            d.tail_decay,
+            d.tail_efficiency,
+            d.tail_mean,
+            d.tail_std,
+            work,
+        )
     return ll
 
 
