@@ -53,7 +53,7 @@ format: $(STAMP)
 clean: clean-cache
 	rm -rf $(VENV) $(TALVENV) build dist src/*.egg-info .pytest_cache .ruff_cache
 
-# numba's on-disk cache is keyed by the caller's source file only: after editing a kernel
-# that a compiled caller in another file inlines (a move kernel, run_segment), clear it.
+# numba's on-disk cache is keyed by the caller's source file only; `import erti` drops it
+# when any of erti's sources changed (src/erti/_numba_cache.py). This clears it by hand.
 clean-cache:
 	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -9,6 +9,7 @@ Frame (every part of erti uses it): origin at the base of the edge; the occludin
 runs along +x at y = 0; the hidden scene is y > 0; z is up; metres, seconds, radians.
 """
 
+from erti._numba_cache import invalidate_stale_cache as _invalidate_stale_cache
 from erti._version import __version__
 from erti.errors import ErtiError
 from erti.measurement import Measurement, Provenance
@@ -24,3 +25,5 @@ __all__ = [
     "Wall",
     "__version__",
 ]
+
+_invalidate_stale_cache()  # before any cached kernel is loaded (docstring of _numba_cache)
