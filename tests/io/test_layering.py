@@ -5,8 +5,9 @@ from __future__ import annotations
 import subprocess
 import sys
 
-ALLOWED = {"erti", "erti._version", "erti.constants", "erti.errors", "erti.irf",
-           "erti.limits", "erti.measurement", "erti.scene"}  # fmt: skip
+# erti._numba_cache: the package's import-time cache check (standard library only)
+ALLOWED = {"erti", "erti._numba_cache", "erti._version", "erti.constants", "erti.errors",
+           "erti.irf", "erti.limits", "erti.measurement", "erti.scene"}  # fmt: skip
 
 
 def test_io_imports_nothing_above_it():
