@@ -160,6 +160,10 @@ def test_summary_names_facets_ceiling_runtime_and_chain_agreement(full_run):
     assert "runtime" in text
     assert "r-hat" in text or "agreement" in text
     assert str(folder / "out.json") in out
+    # the instrument terms, with the default interreflection tail's median amplitude
+    rho = sorted(d["model"]["nuisance"]["posterior_mean"]["interreflection"])
+    terms = next(line for line in out.splitlines() if line.startswith("terms:"))
+    assert f"interreflection {rho[len(rho) // 2]:.2f}" in terms and "pedestal" in terms
 
 
 def test_samples_file_holds_the_chains(full_run):

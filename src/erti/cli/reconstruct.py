@@ -202,6 +202,25 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _terms_line(nuisance: dict) -> str:
+    """The instrument terms of a result (docs/model.md), e.g. ``pedestal 0.24 of the
+    wedge's mean difference; interreflection 0.23 of the single bounce (median over
+    wedges)``."""
+    parts = []
+    means = nuisance.get("posterior_mean") or {}
+    for name in nuisance.get("terms") or []:
+        if name == "pedestal" and "fraction" in (nuisance.get("pedestal") or {}):
+            parts.append(
+                f"pedestal {nuisance['pedestal']['fraction']:.2f} of the wedge's mean difference"
+            )
+        elif name == "interreflection" and means.get(name):
+            rho = sorted(means[name])[len(means[name]) // 2]
+            parts.append(f"interreflection {rho:.2f} of the single bounce (median over wedges)")
+        else:
+            parts.append(name.replace("_", " "))
+    return "; ".join(parts)
+
+
 def _summary(result, output: Path, args) -> None:
     c = result.ceiling
     rhat = result.diagnostics.get("rhat", {})
@@ -227,6 +246,9 @@ def _summary(result, output: Path, args) -> None:
         f"chains:   max R-hat {worst:.2f} ({agree} agreement), min bulk ESS {least:.0f} "
         f"(facet count, ceiling, log posterior; rank-normalised, Vehtari et al. 2021){chi2}"
     )
+    terms = _terms_line(result.model.get("nuisance") or {})
+    if terms:
+        print(f"terms:    {terms}")
     print(f"output:   {output}")
     if args.samples:
         print(f"samples:  {args.samples}")
