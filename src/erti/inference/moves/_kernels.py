@@ -5,16 +5,20 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 from erti.inference.prior import _carry_orientation, _normal_logpdf, mark_parent_mean
 
 __all__ = [
     "birth_marks_mean_std",
+    "copy_wedge",
     "dilate_log_density",
     "erodable_count",
     "erodable_index",
     "locate",
+    "draw_cell",
     "log_q_birth",
+    "pick_facet",
     "total_facets",
 ]
 
@@ -126,6 +130,29 @@ def total_facets(n):
     for k in range(n.shape[0]):
         s += n[k]
     return s
+
+
+@numba.njit(cache=True)
+def pick_facet(n, rng):
+    """A facet drawn uniformly among all ``N``: ``(wedge, row)``, or ``(-1, -1)`` if none."""
+    N = total_facets(n)
+    if N == 0:
+        return -1, -1
+    return locate(n, rng.integers(0, N))
+
+
+@numba.njit(cache=True)
+def copy_wedge(F, n, k, out):
+    """Copy wedge ``k``'s ``n[k]`` facet rows into ``out``."""
+    for j in range(n[k]):
+        out[j] = F[k, j]
+
+
+@numba.njit(cache=True)
+def draw_cell(cdf, u):
+    """The cell where the cumulative distribution ``cdf`` first exceeds ``u`` (clamped)."""
+    t = np.searchsorted(cdf, u, side="right")
+    return min(t, cdf.shape[0] - 1)
 
 
 @numba.njit(cache=True)

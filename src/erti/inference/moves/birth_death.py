@@ -21,6 +21,7 @@ import numpy as np
 
 from erti.inference.moves._kernels import (
     birth_marks_mean_std,
+    draw_cell,
     locate,
     log_q_birth,
     total_facets,
@@ -49,12 +50,9 @@ def birth_death_kernel(params, F, n, scalars, ctx, rng, scratch):
     out, buf, mean, std = scratch.out, scratch.buf, scratch.b1, scratch.b2
     L = n.shape[0]
     N = total_facets(n)
-    G = cdf.shape[1]
     if rng.random() < 0.5:
         k = rng.integers(0, L)
-        t = np.searchsorted(cdf[k], rng.random(), side="right")
-        if t > G - 1:
-            t = G - 1
+        t = draw_cell(cdf[k], rng.random())
         birth_marks_mean_std(F, n, k, float(t), p, buf, mean, std)
         for i in range(n[k]):
             out[i] = F[k, i]

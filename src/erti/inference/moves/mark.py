@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numba
 
-from erti.inference.moves._kernels import locate, total_facets
+from erti.inference.moves._kernels import copy_wedge, pick_facet
 from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
 
 __all__ = ["Mark", "MarkParams"]
@@ -40,12 +40,10 @@ def mark_kernel(params, F, n, scalars, ctx, rng, scratch):
     Kinds ``("albedo", "height", "orientation", "flip")``.
     """
     out = scratch.out
-    N = total_facets(n)
-    if N == 0:
+    k, i = pick_facet(n, rng)
+    if k < 0:
         return NOT_APPLICABLE, 0, 0.0, 0
-    k, i = locate(n, rng.integers(0, N))
-    for j in range(n[k]):
-        out[j] = F[k, j]
+    copy_wedge(F, n, k, out)
     if rng.random() < params.flip_probability:
         out[i, 3] = -out[i, 3]
         return k, n[k], 0.0, 3

@@ -37,7 +37,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from erti.inference.moves._kernels import locate, total_facets
+from erti.inference.moves._kernels import copy_wedge, draw_cell, pick_facet
 from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
 from erti.inference.moves.birth_death import candidate_distribution
 
@@ -79,15 +79,11 @@ def log_facet_brightness(distance_m: float, height_m: float) -> float:
 def relocate_kernel(params, F, n, scalars, ctx, rng, scratch):
     """One facet's range cell redrawn from ``q_k``, albedo rescaled; kinds ``("relocate",)``."""
     out = scratch.out
-    N = total_facets(n)
-    if N == 0:
+    k, i = pick_facet(n, rng)
+    if k < 0:
         return NOT_APPLICABLE, 0, 0.0, 0
-    k, i = locate(n, rng.integers(0, N))
     cdf = params.cdf[k]
-    G = cdf.shape[0]
-    t_new = np.searchsorted(cdf, rng.random(), side="right")
-    if t_new > G - 1:
-        t_new = G - 1
+    t_new = draw_cell(cdf, rng.random())
     t_old = int(F[k, i, 0])
     if t_new == t_old:
         return NOT_APPLICABLE, 0, 0.0, 0
@@ -98,8 +94,7 @@ def relocate_kernel(params, F, n, scalars, ctx, rng, scratch):
     u_old, u_new = r0 + t_old * step, r0 + t_new * step
     if u_old <= 0.0 or u_new <= 0.0:
         return NOT_APPLICABLE, 0, 0.0, 0
-    for j in range(n[k]):
-        out[j] = F[k, j]
+    copy_wedge(F, n, k, out)
     out[i, 0] = float(t_new)
     out[i, 1] = (
         F[k, i, 1] + log_facet_brightness(u_old, height) - log_facet_brightness(u_new, height)

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from erti.inference.moves._kernels import locate, total_facets
+from erti.inference.moves._kernels import copy_wedge, pick_facet
 from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
 
 __all__ = ["Shift", "ShiftParams"]
@@ -30,18 +30,16 @@ def shift_kernel(params, F, n, scalars, ctx, rng, scratch):
     """One facet's range cell ``+ round(N(0, std))`` (0 -> +-1); kinds ``("shift",)``."""
     out = scratch.out
     G = ctx.prior.num_cells
-    N = total_facets(n)
-    if N == 0:
+    k, i = pick_facet(n, rng)
+    if k < 0:
         return NOT_APPLICABLE, 0, 0.0, 0
-    k, i = locate(n, rng.integers(0, N))
     step = float(np.rint(params.std_cells * rng.standard_normal()))
     if step == 0.0:
         step = 1.0 if rng.random() < 0.5 else -1.0
     t = F[k, i, 0] + step
     if t < 0 or t > G - 1:
         return NOT_APPLICABLE, 0, 0.0, 0
-    for j in range(n[k]):
-        out[j] = F[k, j]
+    copy_wedge(F, n, k, out)
     out[i, 0] = t
     return k, n[k], 0.0, 0
 

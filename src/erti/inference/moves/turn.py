@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numba
 
-from erti.inference.moves._kernels import locate, total_facets
+from erti.inference.moves._kernels import copy_wedge, pick_facet
 from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
 
 __all__ = ["Turn", "TurnParams"]
@@ -46,12 +46,10 @@ class TurnParams(NamedTuple):
 def turn_kernel(params, F, n, scalars, ctx, rng, scratch):
     """Turn one facet, albedo rescaled by ``cos(phi) / cos(phi')``; kinds ``("turn",)``."""
     out = scratch.out
-    N = total_facets(n)
-    if N == 0:
+    k, i = pick_facet(n, rng)
+    if k < 0:
         return NOT_APPLICABLE, 0, 0.0, 0
-    k, i = locate(n, rng.integers(0, N))
-    for j in range(n[k]):
-        out[j] = F[k, j]
+    copy_wedge(F, n, k, out)
     phi_max = ctx.prior.orientation_max_rad
     o_new = F[k, i, 3] + params.step * rng.standard_normal()
     phi_old = phi_max * math.tanh(F[k, i, 3])
