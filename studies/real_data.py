@@ -943,9 +943,9 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
             "after strong returns, which no non-negative facet can produce). They show as "
             "faint purple segments in the plan views. A floor on the albedo, or a larger "
             "`min_delta_loglik`, would remove them. Their number depends on the seed, with "
-            "or without the interreflection tail (seeds 0-3, each "
-            "`reconstruct(read_measurement(f), preset_settings('default', changes), "
-            "seed=s)`): board_30s 5, 0, 3, 0 with the tail and 0, 0, 2, 4 without; "
+            "or without the interreflection tail (seeds 0-3, "
+            "`.venv/bin/python studies/faint_facets.py board_30s big_empty_room_30s "
+            "empty_room_30s`): board_30s 5, 0, 3, 0 with the tail and 0, 0, 2, 4 without; "
             "big_empty_room_30s 1, 0, 7, 6 and 0, 0, 0, 10; empty_room_30s 0 in all eight. "
             "A single seed's count of 0 (as this page showed before the tail) was luck."
         )
