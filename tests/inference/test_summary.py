@@ -57,3 +57,29 @@ def test_a_trend_within_one_chain_is_caught_by_splitting():
 
 def test_too_few_draws_is_nan():
     assert math.isnan(split_rhat([np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 4.0])]))
+
+
+def test_shadow_only_needs_little_own_light_and_a_large_shadow():
+    from erti.inference.assemble import OWN_LIGHT_SIGMAS, SHADOW_SIGMAS, shadow_only
+
+    noise = 20.0
+    assert shadow_only(
+        {
+            "own_counts": 0.9 * OWN_LIGHT_SIGMAS * noise,
+            "shadow_counts": 1.1 * SHADOW_SIGMAS * noise,
+            "bin_noise_counts": noise,
+        }
+    )
+    assert not shadow_only(
+        {
+            "own_counts": 1.1 * OWN_LIGHT_SIGMAS * noise,
+            "shadow_counts": 10 * SHADOW_SIGMAS * noise,
+            "bin_noise_counts": noise,
+        }
+    )
+    assert not shadow_only(
+        {"own_counts": 0.0, "shadow_counts": 0.9 * SHADOW_SIGMAS * noise, "bin_noise_counts": noise}
+    )
+    assert not shadow_only(
+        {"own_counts": 0.0, "shadow_counts": 500.0, "bin_noise_counts": math.nan}
+    )

@@ -222,14 +222,20 @@ def _terms_line(nuisance: dict) -> str:
 
 
 def _summary(result, output: Path, args) -> None:
+    from erti.inference.assemble import shadow_only
+
     c = result.ceiling
     rhat = result.diagnostics.get("rhat", {})
     worst = max((v for v in rhat.values() if v is not None and v == v), default=float("nan"))
     ess = result.diagnostics.get("ess_bulk", {})
     least = min((v for v in ess.values() if v is not None and v == v), default=float("nan"))
     sure = sum(1 for f in result.facets if f.existence_probability >= 0.9)
+    shadows = sum(
+        1 for f in result.facets if "light" in f.diagnostics and shadow_only(f.diagnostics["light"])
+    )
+    seen = f"; {shadows} seen only by their shadow: docs/open-side.md" if shadows else ""
     print(f"input:    {args.input}  ({len(result.wedges)} wedges)")
-    print(f"facets:   {len(result.facets)} ({sure} with existence probability >= 0.9)")
+    print(f"facets:   {len(result.facets)} ({sure} with existence probability >= 0.9{seen})")
     if c is not None:
         if result.diagnostics.get("ceiling_detected", True):
             print(f"ceiling:  {c.height_m:.2f} +- {c.height_std_m:.2f} m, albedo {c.albedo:.2f}")

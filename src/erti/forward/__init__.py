@@ -1,7 +1,7 @@
 """The closed-form forward model: one wedge's transient from facets and a ceiling.
 
 Python-facing: :func:`wedge_transient`, :func:`facet_transient`,
-:func:`ceiling_transient`, :func:`kernel_inputs`; :func:`gaussian_irf` is
+:func:`ceiling_transient`, :func:`facet_light`, :func:`kernel_inputs`; :func:`gaussian_irf` is
 :func:`erti.irf.gaussian_irf`, re-exported for existing callers.
 Numba kernels (for the sampler): :func:`transient_into`, :func:`model_into`,
 :func:`convolve_irf_into`, :func:`gaussian_loglik`, :func:`model_loglik` (model +
@@ -19,8 +19,10 @@ from erti.forward.kernels import (
     work_size,
 )
 from erti.forward.model import (
+    FacetLight,
     KernelInputs,
     ceiling_transient,
+    facet_light,
     facet_transient,
     kernel_inputs,
     wedge_transient,
@@ -29,9 +31,11 @@ from erti.irf import gaussian_irf  # re-export (erti.inference.init uses it)
 
 __all__ = [
     "WORK_PER_FACET",
+    "FacetLight",
     "KernelInputs",
     "ceiling_transient",
     "convolve_irf_into",
+    "facet_light",
     "facet_transient",
     "gaussian_irf",
     "gaussian_loglik",

@@ -16,8 +16,10 @@ from erti.errors import ErtiError
 from erti.forward import kernels
 
 __all__ = [
+    "FacetLight",
     "KernelInputs",
     "ceiling_transient",
+    "facet_light",
     "facet_transient",
     "kernel_inputs",
     "wedge_transient",
@@ -226,3 +228,57 @@ def ceiling_transient(
         num_bins,
         irf,
     )
+
+
+class FacetLight(NamedTuple):
+    """What one facet does to its wedge's transient (:func:`facet_light`).
+
+    Attributes
+    ----------
+    own : float
+        Largest increase of the transient that the facet causes (1/m^2 per bin): its own
+        light where nothing it hides returned light earlier.
+    shadow : float
+        Largest decrease (1/m^2 per bin): the light of farther facets and of the ceiling
+        that it hides (docs/model.md, M6 and M8). 0 if it hides nothing that shines.
+    own_bin, shadow_bin : int
+        The bins of ``own`` and ``shadow`` (-1 where the value is 0).
+    """
+
+    own: float
+    shadow: float
+    own_bin: int
+    shadow_bin: int
+
+
+def facet_light(
+    facets,
+    index: int,
+    ceiling,
+    half_angle_rad: float,
+    first_bin_s: float,
+    bin_width_s: float,
+    num_bins: int,
+    irf=None,
+    *,
+    width_factor: float = 1.0,
+) -> FacetLight:
+    """Own light and shadow of facet ``index`` of a wedge: the change of the wedge's
+    transient when the facet is taken away, ``delta = u(all) - u(all but index)``.
+
+    ``own = max(delta, 0)`` and ``shadow = max(-delta, 0)`` over the bins. A facet that
+    is seen only by what it hides (a nearly black facet in front of a wall: a shadow
+    without light of its own, docs/open-side.md) has ``own`` far below ``shadow``.
+    Arguments as :func:`wedge_transient`; ``index`` counts the rows of ``facets``.
+    """
+    rows = np.asarray(facets, dtype=float).reshape(-1, 4)
+    if not 0 <= int(index) < rows.shape[0]:
+        raise ErtiError(f"index {index} out of range for {rows.shape[0]} facets")
+    args = (ceiling, half_angle_rad, first_bin_s, bin_width_s, num_bins, irf)
+    full = wedge_transient(rows, *args, width_factor=width_factor)
+    rest = wedge_transient(np.delete(rows, int(index), axis=0), *args, width_factor=width_factor)
+    delta = full - rest
+    i, j = int(np.argmax(delta)), int(np.argmin(delta))
+    own = float(delta[i]) if delta[i] > 0 else 0.0
+    shadow = float(-delta[j]) if delta[j] < 0 else 0.0
+    return FacetLight(own, shadow, i if own > 0 else -1, j if shadow > 0 else -1)

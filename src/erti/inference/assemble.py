@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from erti.forward import facet_light
 from erti.geometry import facet_endpoints
 from erti.inference.diagnostics import summarise_draws
 from erti.inference.levels import (
@@ -31,6 +32,7 @@ from erti.inference.summary import (
     FacetStatistics,
     coherent_estimates,
     facet_statistics,
+    physical_rows,
     postprocess_map,
 )
 from erti.measurement import Measurement
@@ -42,7 +44,14 @@ from erti.reconstruction import (
     WedgeInfo,
 )
 
-__all__ = ["FineLevelSummary", "assemble", "facet_diagnostics", "summarise_fine_level"]
+__all__ = [
+    "FineLevelSummary",
+    "assemble",
+    "facet_diagnostics",
+    "facet_light_diagnostics",
+    "shadow_only",
+    "summarise_fine_level",
+]
 
 _KEYS = ("distance_m", "height_m", "albedo", "orientation_rad")
 
@@ -132,6 +141,69 @@ def ceiling_support(post: Posterior, state: State) -> float:
     return float(np.sum(state.loglik) - without)
 
 
+#: A facet is "seen only by its shadow" when its own light stays below this many standard
+#: deviations of one bin of its wedge's data and its shadow exceeds SHADOW_SIGMAS of them.
+OWN_LIGHT_SIGMAS = 1.0
+SHADOW_SIGMAS = 3.0
+
+
+def _shadow_note(facets: list[FacetEstimate]) -> list[str]:
+    """One note naming the facets seen only by their shadow, if any."""
+    wedges = [f.wedge for f in facets if shadow_only(f.diagnostics["light"])]
+    if not wedges:
+        return []
+    return [
+        f"{len(wedges)} facet(s) seen only by their shadow (own light below "
+        f"{OWN_LIGHT_SIGMAS:g} sigma of a bin, shadow above {SHADOW_SIGMAS:g} sigma), in "
+        f"wedges {', '.join(map(str, wedges))}: they explain light missing behind them, "
+        "not light of their own (docs/open-side.md)"
+    ]
+
+
+def facet_light_diagnostics(post: Posterior, state: State) -> list[dict[str, float]]:
+    """Own light and shadow (counts per analysis bin) of every facet of ``state``, in
+    wedge order: ``{"own_counts", "shadow_counts", "bin_noise_counts"}``, the noise
+    being the data's standard deviation in the bin of the facet's own light (or of its
+    shadow when it has none). :func:`erti.forward.facet_light` on the state's rows.
+    """
+    d = post.data
+    irf = d.irf if d.irf.size else None
+    out = []
+    for k in range(d.num_wedges):
+        rows = physical_rows(state.wedge_rows(k), post, state.ceiling_height_m)
+        for i in range(rows.shape[0]):
+            light = facet_light(
+                rows,
+                i,
+                (float(state.ceiling_height_m), float(state.ceiling_albedo)),
+                float(d.model_half_angle_rad[k]),
+                float(d.first_bin_s),
+                float(d.bin_width_s),
+                int(d.num_bins),
+                irf,
+            )
+            t = light.own_bin if light.own_bin >= 0 else light.shadow_bin
+            w = float(d.inv_var[k, t]) if t >= 0 else 0.0
+            out.append(
+                {
+                    "own_counts": float(d.gain) * light.own,
+                    "shadow_counts": float(d.gain) * light.shadow,
+                    "bin_noise_counts": 1.0 / math.sqrt(w) if w > 0 else math.nan,
+                }
+            )
+    return out
+
+
+def shadow_only(light: dict[str, float]) -> bool:
+    """Whether a facet is seen only by what it hides (see :data:`OWN_LIGHT_SIGMAS`)."""
+    noise = light["bin_noise_counts"]
+    return bool(
+        math.isfinite(noise)
+        and light["own_counts"] < OWN_LIGHT_SIGMAS * noise
+        and light["shadow_counts"] > SHADOW_SIGMAS * noise
+    )
+
+
 def assemble(
     measurement: Measurement,
     prepared: PreparedLevels,
@@ -173,7 +245,8 @@ def assemble(
         for k in range(d.num_wedges)
     )
     facets = []
-    for f in fs.facets:
+    lights = facet_light_diagnostics(post, state)
+    for f, light in zip(fs.facets, lights, strict=True):
         k = f.wedge
         dist, height, albedo, phi = (float(x) for x in f.mean)
         height = min(height, float(state.ceiling_height_m))  # capped at the reported ceiling
@@ -191,7 +264,7 @@ def assemble(
                 existence_probability=float(f.existence),
                 std={key: float(v) for key, v in zip(_KEYS, f.std, strict=True)},
                 map={key: float(v) for key, v in zip(_KEYS, f.map, strict=True)},
-                diagnostics=facet_diagnostics(f),
+                diagnostics={**facet_diagnostics(f), "light": light},
             )
         )
     ceil = np.concatenate([c.trace_ceiling for c in chains])
@@ -266,6 +339,7 @@ def assemble(
             "MAP values reported"
             for k in fs.fallback
         ]
+        + _shadow_note(facets)
     )
     diagnostics = {
         "rhat": {k: _number(v.rhat) for k, v in scalars.items()},
