@@ -106,6 +106,8 @@ class FacetEstimate:
         samples: ``{"rhat": {...}, "ess_bulk": {...}, "ess_tail": {...}}`` (rank-normalised
         split R-hat and effective sample sizes, Vehtari et al. 2021; ``None`` where not
         computable). The ESS says how many independent draws the ``std`` rests on.
+        ``"existence"``: ``{"chain_0": p0, "chain_1": p1, ...}``, the existence
+        probability in each chain (0.5 overall can be 1 in one chain and 0 in the other).
         ``"light"``: ``{"own_counts", "shadow_counts", "bin_noise_counts"}``, what the
         facet does to its wedge's model at the MAP (counts per analysis bin): its own
         light, the light of farther surfaces and the ceiling it hides, and the data's

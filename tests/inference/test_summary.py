@@ -83,3 +83,32 @@ def test_shadow_only_needs_little_own_light_and_a_large_shadow():
     assert not shadow_only(
         {"own_counts": 0.0, "shadow_counts": 500.0, "bin_noise_counts": math.nan}
     )
+
+
+def _stats_with_matches(present: list[list[bool]]):
+    from erti.inference.summary import FacetStatistics
+
+    rng = np.random.default_rng(0)
+    matched = []
+    for flags in present:
+        m = np.full((len(flags), 4), np.nan)
+        m[np.array(flags)] = rng.normal(1.0, 0.01, size=(int(np.sum(flags)), 4))
+        matched.append(m)
+    row = np.array([1.0, 1.0, 1.0, 0.0])
+    total = sum(map(sum, present)) / sum(map(len, present))
+    return FacetStatistics(0, row, row, np.zeros(4), total, 1.0, tuple(matched))
+
+
+def test_existence_per_chain_and_a_split_between_chains():
+    from erti.inference.assemble import existence_split, facet_diagnostics
+
+    always, never = [True] * 10, [False] * 10
+    d = facet_diagnostics(_stats_with_matches([always, [True, True] + [False] * 8]))
+    assert d["existence"] == {"chain_0": 1.0, "chain_1": 0.2}
+    assert existence_split(d)
+    d = facet_diagnostics(_stats_with_matches([always, never]))
+    assert d["existence"] == {"chain_0": 1.0, "chain_1": 0.0} and existence_split(d)
+    half = [True, False] * 5
+    d = facet_diagnostics(_stats_with_matches([half, [True] * 9 + [False]]))
+    assert d["existence"] == {"chain_0": 0.5, "chain_1": 0.9} and not existence_split(d)
+    assert not existence_split(facet_diagnostics(_stats_with_matches([always])))

@@ -222,7 +222,7 @@ def _terms_line(nuisance: dict) -> str:
 
 
 def _summary(result, output: Path, args) -> None:
-    from erti.inference.assemble import shadow_only
+    from erti.inference.assemble import existence_split, shadow_only
 
     c = result.ceiling
     rhat = result.diagnostics.get("rhat", {})
@@ -233,7 +233,9 @@ def _summary(result, output: Path, args) -> None:
     shadows = sum(
         1 for f in result.facets if "light" in f.diagnostics and shadow_only(f.diagnostics["light"])
     )
-    seen = f"; {shadows} seen only by their shadow: docs/open-side.md" if shadows else ""
+    split = sum(1 for f in result.facets if existence_split(f.diagnostics))
+    seen = f"; {split} in one chain only" if split else ""
+    seen += f"; {shadows} seen only by their shadow: docs/open-side.md" if shadows else ""
     print(f"input:    {args.input}  ({len(result.wedges)} wedges)")
     print(f"facets:   {len(result.facets)} ({sure} with existence probability >= 0.9{seen})")
     if c is not None:

@@ -47,6 +47,7 @@ from erti.reconstruction import (
 __all__ = [
     "FineLevelSummary",
     "assemble",
+    "existence_split",
     "facet_diagnostics",
     "facet_light_diagnostics",
     "shadow_only",
@@ -86,12 +87,20 @@ def _number(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+#: A facet's existence is split between the chains when one chain holds it in this
+#: fraction of its records more than another (e.g. always against never: 1).
+EXISTENCE_SPLIT = 0.5
+
+
 def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float | None]]:
-    """R-hat and ESS of a facet's distance and height over its matched samples.
+    """R-hat and ESS of a facet's distance and height over its matched samples, and its
+    existence probability in each chain.
 
     Each chain contributes its records that hold a matched facet (in order); chains are
     truncated to the shortest, so a facet missing from most records of one chain gets
     few draws. ``None`` where not computable (fewer than 4 draws, one chain).
+    ``existence``: ``{"chain_0": p0, ...}``, the fraction of each chain's records with a
+    matched facet (their record-weighted mean is the facet's existence probability).
     """
     out: dict[str, dict[str, float | None]] = {"rhat": {}, "ess_bulk": {}, "ess_tail": {}}
     for col, key in ((0, "distance_m"), (1, "height_m")):
@@ -99,7 +108,17 @@ def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float | None]]:
         d = summarise_draws(draws)
         for name, value in zip(("rhat", "ess_bulk", "ess_tail"), d, strict=True):
             out[name][key] = _number(value)
+    out["existence"] = {
+        f"chain_{c}": float(np.mean(~np.isnan(m[:, 0]))) if m.shape[0] else None
+        for c, m in enumerate(f.matched)
+    }
     return out
+
+
+def existence_split(diagnostics: dict) -> bool:
+    """Whether the chains disagree on a facet's existence (:data:`EXISTENCE_SPLIT`)."""
+    by_chain = [v for v in (diagnostics.get("existence") or {}).values() if v is not None]
+    return len(by_chain) >= 2 and max(by_chain) - min(by_chain) >= EXISTENCE_SPLIT
 
 
 def summarise_fine_level(
@@ -145,6 +164,19 @@ def ceiling_support(post: Posterior, state: State) -> float:
 #: deviations of one bin of its wedge's data and its shadow exceeds SHADOW_SIGMAS of them.
 OWN_LIGHT_SIGMAS = 1.0
 SHADOW_SIGMAS = 3.0
+
+
+def _split_note(facets: list[FacetEstimate]) -> list[str]:
+    """One note naming the facets whose existence the chains disagree on, if any."""
+    wedges = [f.wedge for f in facets if existence_split(f.diagnostics)]
+    if not wedges:
+        return []
+    return [
+        f"{len(wedges)} facet(s) held by one chain and not by another (existence differs by "
+        f">= {EXISTENCE_SPLIT:g} between chains), in wedges {', '.join(map(str, wedges))}: "
+        "their existence probability measures the chains' disagreement, not the "
+        "posterior's uncertainty (docs/inference.md, section 8)"
+    ]
 
 
 def _shadow_note(facets: list[FacetEstimate]) -> list[str]:
@@ -339,6 +371,7 @@ def assemble(
             "MAP values reported"
             for k in fs.fallback
         ]
+        + _split_note(facets)
         + _shadow_note(facets)
     )
     diagnostics = {
