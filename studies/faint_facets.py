@@ -7,12 +7,15 @@ facets") come from
 
     .venv/bin/python studies/faint_facets.py board_30s big_empty_room_30s empty_room_30s
 
-(seeds 0-3, default settings with and without the interreflection tail).
+(seeds 0-3, default settings with and without the interreflection tail). ``--set KEY=VALUE``
+(repeatable; VALUE read as JSON) runs one more variant with those settings changed, e.g.
+``--set hard_core_m=0.05`` (docs/open-side.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 from pathlib import Path
 
@@ -40,11 +43,20 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="+", help="file stems, e.g. board_30s")
     ap.add_argument("--seeds", default="0,1,2,3")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--only-set", action="store_true", help="run the --set variant only")
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
+    variants = {} if args.only_set else dict(VARIANTS)
+    if args.set:
+        changes = {}
+        for item in args.set:
+            key, _, value = item.partition("=")
+            changes[key] = json.loads(value)
+        variants[" ".join(args.set)] = changes
     for stem in args.files:
         meas = read_measurement(DATA / f"{stem}.mat")
-        for name, changes in VARIANTS.items():
+        for name, changes in variants.items():
             counts = [
                 faint_count(reconstruct(meas, preset_settings("default", changes), seed=s))
                 for s in seeds
