@@ -696,7 +696,15 @@ def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
         ceiling = f"{c.height_m:.2f} ± {c.height_std_m:.2f}" if c else "–"
         raw = res.diagnostics.get("notes", [])
         fallback = [n for n in raw if "posterior means did not fit" in n]
-        notes = [n for n in raw if n not in fallback]
+        notes = []
+        for n in raw:
+            if n in fallback:
+                continue
+            if "held by one chain and not by another" in n:
+                n = f"{n.split()[0]} facets in one chain only"
+            elif "seen only by their shadow" in n:
+                n = f"{n.split()[0]} facets seen only by their shadow (docs/open-side.md)"
+            notes.append(n)
         if fallback:
             notes.append(
                 f"MAP values reported in {len(fallback)} wedges (posterior means fit worse)"
@@ -936,13 +944,22 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
             "* **Faint short facets near the edge on the open side.** Several files get "
             f"facets with an albedo below {FAINT_ALBEDO_RATIO:g} × their median — "
             + "; ".join(faint)
-            + ". In an empty room they cannot be objects; where they sit in the first "
-            "wedges (the open side) close to the edge they look like the sampler "
-            "explaining a small systematic residual of the difference signals with "
-            "nearly invisible facets (the fit figure shows data dipping below zero right "
-            "after strong returns, which no non-negative facet can produce). They show as "
-            "faint purple segments in the plan views. A floor on the albedo, or a larger "
-            "`min_delta_loglik`, would remove them. Their number depends on the seed, with "
+            + ". In an empty room they cannot be objects. They are shadows "
+            "(docs/open-side.md, `studies/open_side.py`): on the open side their own light "
+            "is 2-32 counts per bin, the light they take from the wall behind them "
+            "150-525. There "
+            "the wall's first return starts later and sharper, and peaks higher, "
+            "than any plain wall standing on the floor can make it (as if something bright "
+            "stood in front of the wall's lower part and something dark below it), and a "
+            "black short facet's shadow is the model's nearest way to that shape. The "
+            "posterior prefers it: where one chain holds such facets in all of wedges 0-6 "
+            "(staircase_30s seed 1, big_empty_room_30s seed 2) its MAP log posterior is "
+            "the best of the file's eight chains (seeds 0-3) by 45 and 32. It is found "
+            "by one chain of two (existence probability ~0.5), and it moves the wall "
+            "behind 9-22 cm nearer: on the "
+            "staircase the seed that finds it scores 11/22 against the survey instead of "
+            "18-19/22. They show as faint purple segments in the plan views. Their number "
+            "depends on the seed, with "
             "or without the interreflection tail (seeds 0-3, "
             "`.venv/bin/python studies/faint_facets.py board_30s big_empty_room_30s "
             "empty_room_30s`): board_30s 5, 0, 3, 0 with the tail and 0, 0, 2, 4 without; "
