@@ -126,6 +126,42 @@ class FacetEstimate:
     map: dict[str, float] = field(default_factory=dict)
     diagnostics: dict[str, dict[str, float | None]] = field(default_factory=dict)
 
+    @property
+    def shadow_only(self) -> bool:
+        """Whether the facet is seen only by what it hides: its own light below
+        :data:`OWN_LIGHT_SIGMAS` standard deviations of a bin of its wedge's data and its
+        shadow above :data:`SHADOW_SIGMAS` of them (``diagnostics["light"]``; False
+        without it). Such a facet explains light missing behind it (docs/open-side.md)."""
+        light = self.diagnostics.get("light") or {}
+        noise = light.get("bin_noise_counts")
+        if noise is None or not math.isfinite(noise):
+            return False
+        own, shadow = light.get("own_counts"), light.get("shadow_counts")
+        return bool(
+            own is not None
+            and shadow is not None
+            and own < OWN_LIGHT_SIGMAS * noise
+            and shadow > SHADOW_SIGMAS * noise
+        )
+
+    @property
+    def existence_split(self) -> bool:
+        """Whether the chains disagree on the facet's existence: one chain holds it in at
+        least :data:`EXISTENCE_SPLIT` of its records more than another
+        (``diagnostics["existence"]``; False without it or with one chain)."""
+        by_chain = [v for v in (self.diagnostics.get("existence") or {}).values() if v is not None]
+        return len(by_chain) >= 2 and max(by_chain) - min(by_chain) >= EXISTENCE_SPLIT
+
+
+#: :attr:`FacetEstimate.shadow_only`: own light below this many standard deviations of
+#: one bin of the wedge's data ...
+OWN_LIGHT_SIGMAS = 1.0
+#: ... and a shadow above this many.
+SHADOW_SIGMAS = 3.0
+#: :attr:`FacetEstimate.existence_split`: the chains' existence probabilities differ by
+#: at least this much (one chain always, the other never: 1).
+EXISTENCE_SPLIT = 0.5
+
 
 @dataclass(frozen=True)
 class ModelInfo:

@@ -82,12 +82,10 @@ def test_no_facet_is_seen_only_by_its_shadow_in_a_simulation(name):
     """The simulated scenes hold nothing the facets cannot draw, so no reported facet may
     be a shadow without light of its own (the artefact of docs/open-side.md), and every
     facet carries its own light and shadow (counts per bin) with the bin's noise."""
-    from erti.inference.assemble import shadow_only
-
     _, result = _reconstruction(name)
     for f in result.facets:
         light = f.diagnostics["light"]
         assert light["own_counts"] >= 0 and light["shadow_counts"] >= 0
         assert math.isfinite(light["bin_noise_counts"]) and light["bin_noise_counts"] > 0
-        assert not shadow_only(light), (f.wedge, f.distance_m, light)
+        assert not f.shadow_only, (f.wedge, f.distance_m, light)
     assert not any("shadow" in n for n in result.diagnostics["notes"])

@@ -59,30 +59,27 @@ def test_too_few_draws_is_nan():
     assert math.isnan(split_rhat([np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 4.0])]))
 
 
+def _facet(diagnostics):
+    from erti.reconstruction import FacetEstimate
+
+    return FacetEstimate(0, 1.0, 1.0, 1.0, 0.0, (0.0, 1.0), (0.1, 1.0), diagnostics=diagnostics)
+
+
 def test_shadow_only_needs_little_own_light_and_a_large_shadow():
-    from erti.inference.assemble import OWN_LIGHT_SIGMAS, SHADOW_SIGMAS, shadow_only
+    from erti.reconstruction import OWN_LIGHT_SIGMAS, SHADOW_SIGMAS
 
     noise = 20.0
-    assert shadow_only(
-        {
-            "own_counts": 0.9 * OWN_LIGHT_SIGMAS * noise,
-            "shadow_counts": 1.1 * SHADOW_SIGMAS * noise,
-            "bin_noise_counts": noise,
-        }
-    )
-    assert not shadow_only(
-        {
-            "own_counts": 1.1 * OWN_LIGHT_SIGMAS * noise,
-            "shadow_counts": 10 * SHADOW_SIGMAS * noise,
-            "bin_noise_counts": noise,
-        }
-    )
-    assert not shadow_only(
-        {"own_counts": 0.0, "shadow_counts": 0.9 * SHADOW_SIGMAS * noise, "bin_noise_counts": noise}
-    )
-    assert not shadow_only(
-        {"own_counts": 0.0, "shadow_counts": 500.0, "bin_noise_counts": math.nan}
-    )
+
+    def light(own, shadow, n=noise):
+        return _facet(
+            {"light": {"own_counts": own, "shadow_counts": shadow, "bin_noise_counts": n}}
+        )
+
+    assert light(0.9 * OWN_LIGHT_SIGMAS * noise, 1.1 * SHADOW_SIGMAS * noise).shadow_only
+    assert not light(1.1 * OWN_LIGHT_SIGMAS * noise, 10 * SHADOW_SIGMAS * noise).shadow_only
+    assert not light(0.0, 0.9 * SHADOW_SIGMAS * noise).shadow_only
+    assert not light(0.0, 500.0, math.nan).shadow_only
+    assert not _facet({}).shadow_only
 
 
 def _stats_with_matches(present: list[list[bool]]):
@@ -100,7 +97,10 @@ def _stats_with_matches(present: list[list[bool]]):
 
 
 def test_existence_per_chain_and_a_split_between_chains():
-    from erti.inference.assemble import existence_split, facet_diagnostics
+    from erti.inference.assemble import facet_diagnostics
+
+    def existence_split(d):
+        return _facet(d).existence_split
 
     always, never = [True] * 10, [False] * 10
     d = facet_diagnostics(_stats_with_matches([always, [True, True] + [False] * 8]))

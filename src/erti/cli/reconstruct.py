@@ -222,18 +222,14 @@ def _terms_line(nuisance: dict) -> str:
 
 
 def _summary(result, output: Path, args) -> None:
-    from erti.inference.assemble import existence_split, shadow_only
-
     c = result.ceiling
     rhat = result.diagnostics.get("rhat", {})
     worst = max((v for v in rhat.values() if v is not None and v == v), default=float("nan"))
     ess = result.diagnostics.get("ess_bulk", {})
     least = min((v for v in ess.values() if v is not None and v == v), default=float("nan"))
     sure = sum(1 for f in result.facets if f.existence_probability >= 0.9)
-    shadows = sum(
-        1 for f in result.facets if "light" in f.diagnostics and shadow_only(f.diagnostics["light"])
-    )
-    split = sum(1 for f in result.facets if existence_split(f.diagnostics))
+    shadows = sum(1 for f in result.facets if f.shadow_only)
+    split = sum(1 for f in result.facets if f.existence_split)
     seen = f"; {split} in one chain only" if split else ""
     seen += f"; {shadows} seen only by their shadow: docs/open-side.md" if shadows else ""
     print(f"input:    {args.input}  ({len(result.wedges)} wedges)")

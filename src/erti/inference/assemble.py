@@ -37,6 +37,9 @@ from erti.inference.summary import (
 )
 from erti.measurement import Measurement
 from erti.reconstruction import (
+    EXISTENCE_SPLIT,
+    OWN_LIGHT_SIGMAS,
+    SHADOW_SIGMAS,
     CeilingEstimate,
     FacetEstimate,
     ModelInfo,
@@ -47,10 +50,8 @@ from erti.reconstruction import (
 __all__ = [
     "FineLevelSummary",
     "assemble",
-    "existence_split",
     "facet_diagnostics",
     "facet_light_diagnostics",
-    "shadow_only",
     "summarise_fine_level",
 ]
 
@@ -87,11 +88,6 @@ def _number(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-#: A facet's existence is split between the chains when one chain holds it in this
-#: fraction of its records more than another (e.g. always against never: 1).
-EXISTENCE_SPLIT = 0.5
-
-
 def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float | None]]:
     """R-hat and ESS of a facet's distance and height over its matched samples, and its
     existence probability in each chain.
@@ -113,12 +109,6 @@ def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float | None]]:
         for c, m in enumerate(f.matched)
     }
     return out
-
-
-def existence_split(diagnostics: dict) -> bool:
-    """Whether the chains disagree on a facet's existence (:data:`EXISTENCE_SPLIT`)."""
-    by_chain = [v for v in (diagnostics.get("existence") or {}).values() if v is not None]
-    return len(by_chain) >= 2 and max(by_chain) - min(by_chain) >= EXISTENCE_SPLIT
 
 
 def summarise_fine_level(
@@ -160,15 +150,9 @@ def ceiling_support(post: Posterior, state: State) -> float:
     return float(np.sum(state.loglik) - without)
 
 
-#: A facet is "seen only by its shadow" when its own light stays below this many standard
-#: deviations of one bin of its wedge's data and its shadow exceeds SHADOW_SIGMAS of them.
-OWN_LIGHT_SIGMAS = 1.0
-SHADOW_SIGMAS = 3.0
-
-
 def _split_note(facets: list[FacetEstimate]) -> list[str]:
     """One note naming the facets whose existence the chains disagree on, if any."""
-    wedges = [f.wedge for f in facets if existence_split(f.diagnostics)]
+    wedges = [f.wedge for f in facets if f.existence_split]
     if not wedges:
         return []
     return [
@@ -181,7 +165,7 @@ def _split_note(facets: list[FacetEstimate]) -> list[str]:
 
 def _shadow_note(facets: list[FacetEstimate]) -> list[str]:
     """One note naming the facets seen only by their shadow, if any."""
-    wedges = [f.wedge for f in facets if shadow_only(f.diagnostics["light"])]
+    wedges = [f.wedge for f in facets if f.shadow_only]
     if not wedges:
         return []
     return [
@@ -224,16 +208,6 @@ def facet_light_diagnostics(post: Posterior, state: State) -> list[dict[str, flo
                 }
             )
     return out
-
-
-def shadow_only(light: dict[str, float]) -> bool:
-    """Whether a facet is seen only by what it hides (see :data:`OWN_LIGHT_SIGMAS`)."""
-    noise = light["bin_noise_counts"]
-    return bool(
-        math.isfinite(noise)
-        and light["own_counts"] < OWN_LIGHT_SIGMAS * noise
-        and light["shadow_counts"] > SHADOW_SIGMAS * noise
-    )
 
 
 def assemble(

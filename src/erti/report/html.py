@@ -106,12 +106,18 @@ def _facet_table(result: Reconstruction) -> str:
         "<tr><th>#</th><th>wedge</th><th>range (m)</th><th>&plusmn;</th><th>height (m)</th>"
         "<th>&plusmn;</th><th>albedo</th><th>&plusmn;</th><th>orientation (deg)</th>"
         "<th>&plusmn;</th><th>existence p</th><th>p0 (x, y) m</th><th>p1 (x, y) m</th>"
-        "<th>ESS (range)</th></tr>"
+        "<th>ESS (range)</th><th>p per chain</th><th>note</th></tr>"
     )
     rows = []
     for n, f in enumerate(result.facets):
         ess = (f.diagnostics.get("ess_bulk") or {}).get("distance_m")
         ess_cell = "&ndash;" if ess is None or ess != ess else f"{ess:.0f}"
+        by_chain = [v for v in (f.diagnostics.get("existence") or {}).values() if v is not None]
+        chains_cell = " / ".join(f"{v:.2f}" for v in by_chain) or "&ndash;"
+        flags = [
+            *(["one chain only"] if f.existence_split else []),
+            *(["seen only by its shadow"] if f.shadow_only else []),
+        ]
         s = f.std
         rows.append(
             f"<tr><td>{n}</td><td>{f.wedge}</td><td>{f.distance_m:.3f}</td>"
@@ -121,7 +127,7 @@ def _facet_table(result: Reconstruction) -> str:
             f"<td>{math.degrees(s.get('orientation_rad', 0.0)):.1f}</td>"
             f"<td>{f.existence_probability:.2f}</td>"
             f"<td>({f.p0[0]:.2f}, {f.p0[1]:.2f})</td><td>({f.p1[0]:.2f}, {f.p1[1]:.2f})</td>"
-            f"<td>{ess_cell}</td></tr>"
+            f"<td>{ess_cell}</td><td>{chains_cell}</td><td>{_e(', '.join(flags))}</td></tr>"
         )
     return f'<div class="scroll"><table id="facet-table">{head}{"".join(rows)}</table></div>'
 
