@@ -118,3 +118,18 @@ def test_fit_rejects_mismatched_wedges(ref, staircase):
     coarse = replace(ref, wedges=ref.wedges[:22], facets=[f for f in ref.facets if f.wedge < 22])
     with pytest.raises(ErtiError, match="44 wedges in the data but 22"):
         plot_fit(coarse, staircase)
+
+
+def test_plan_view_marks_the_facets_seen_only_by_their_shadow(ref):
+    import dataclasses
+
+    light = {"own_counts": 5.0, "shadow_counts": 300.0, "bin_noise_counts": 30.0}
+    marked = dataclasses.replace(ref.facets[0], diagnostics={"light": light})
+    assert marked.shadow_only
+    result = dataclasses.replace(ref, facets=(marked, *ref.facets[1:]))
+    ax = plot_plan_view(result).axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "seen only by its shadow" in labels
+    assert 1 in [len(c.get_segments()) for c in ax.collections if hasattr(c, "get_segments")]
+    plain = [t.get_text() for t in plot_plan_view(ref).axes[0].get_legend().get_texts()]
+    assert "seen only by its shadow" not in plain

@@ -43,8 +43,9 @@ def plot_plan_view(result: Reconstruction, *, truth: Scene | None = None) -> Fig
     ``p0`` to ``p1`` coloured by its height (colour bar), drawn with opacity equal to
     its existence probability, over a band showing +-1 posterior std of its range. The
     occluding wall is the thick black line along +x at y = 0 and the edge the black dot
-    at the origin. A ground-truth scene, if given, is overlaid in red (walls as dashed
-    segments, cylinders as circles).
+    at the origin. Facets seen only by their shadow (:attr:`FacetEstimate.shadow_only`,
+    docs/open-side.md) get a dotted black line on top. A ground-truth scene, if given, is
+    overlaid in red (walls as dashed segments, cylinders as circles).
 
     Parameters
     ----------
@@ -99,6 +100,11 @@ def plot_plan_view(result: Reconstruction, *, truth: Scene | None = None) -> Fig
         seg_colors[:, 3] = alpha
         segments = [[f.p0, f.p1] for f in facets]
         ax.add_collection(LineCollection(segments, colors=seg_colors, linewidths=2.5, zorder=3))
+        shadows = [[f.p0, f.p1] for f in facets if f.shadow_only]
+        if shadows:  # facets seen only by what they hide (docs/open-side.md)
+            ax.add_collection(
+                LineCollection(shadows, colors="k", linewidths=1.0, linestyles=":", zorder=3.5)
+            )
 
     if truth is not None:
         for w in truth.walls:
@@ -121,6 +127,8 @@ def plot_plan_view(result: Reconstruction, *, truth: Scene | None = None) -> Fig
             [], [], color=mappable.to_rgba(0.5 * norm.vmax), lw=2.5, label="facet (+-1 std band)"
         ),
     ]
+    if any(f.shadow_only for f in facets):
+        handles.append(Line2D([], [], color="k", ls=":", lw=1.0, label="seen only by its shadow"))
     if truth is not None:
         handles.append(Line2D([], [], color="tab:red", ls="--", label="ground truth"))
     ax.legend(handles=handles, loc="upper right", fontsize="small", framealpha=0.9)
