@@ -1,0 +1,98 @@
+"""Does the instrument response need a tail? Reconstructions with an exponential shoulder.
+
+Single-photon detectors' responses often have a diffusion tail after their Gaussian core.
+erti's default response is a 100 ps FWHM Gaussian (docs/model.md, M9). This study gives
+each file a measured-style response (``Measurement.irf``, at the files' 16 ps bins, time
+zero at the centre sample)
+
+    irf = (1 - f) G + f (G * e),   e(t) = exp(-t / tau) / norm for t >= 0, else 0
+
+with ``G`` the 100 ps Gaussian, for each ``(f, tau)`` of ``--variants``, reconstructs at
+the default settings and prints chi^2/dof, the ceiling, and on the staircase the
+nearest-surface score and the step heights (the measures of docs/results.md). ``f = 0``
+is the Gaussian alone built the same way, the reference.
+
+    .venv/bin/python studies/irf_tail.py [FILES] [--variants 0:0,0.1:150,0.2:150,0.1:300]
+        [--seeds 0]
+
+(about 2 minutes for the nine default files and variants on 2 cores.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from erti.inference.run import reconstruct
+from erti.inference.settings import preset_settings
+from erti.io.read import read_measurement
+from erti.irf import gaussian_irf
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("ERTI_DATA", REPO_ROOT.parent / "shared" / "data" / "erti2020"))
+FILES = (
+    *(f"{s}_30s" for s in ("empty_room", "big_empty_room", "board", "mannequin", "mannequins")),
+    *(f"staircase_{d}s" for d in (10, 20, 30, 60)),
+)
+
+
+def tail_irf(
+    fwhm_s: float, fraction: float, tau_s: float, bin_width_s: float, span_s: float = 1.6e-9
+) -> np.ndarray:
+    """``(1 - fraction) G + fraction (G * e)`` on ``[-span_s, span_s]`` (odd, sums to 1)."""
+    m = int(round(span_s / bin_width_s))
+    t = (np.arange(2 * m + 1) - m) * bin_width_s
+    g = gaussian_irf(fwhm_s, bin_width_s)
+    half = (g.size - 1) // 2
+    core = np.zeros(2 * m + 1)
+    core[m - half : m + half + 1] = g
+    if fraction == 0:
+        return core
+    e = np.where(t >= 0, np.exp(-np.clip(t, 0, None) / tau_s), 0.0)
+    e /= e.sum()
+    # 'same' keeps index m at time zero: e's first sample (t = 0) sits at index m
+    shoulder = np.convolve(core, e, mode="same")
+    out = (1 - fraction) * core + fraction * shoulder
+    return out / out.sum()
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("files", nargs="*", help="file stems (default: the nine of docs/model.md)")
+    ap.add_argument("--variants", default="0:0,0.1:150,0.2:150,0.1:300", help="f:tau_ps,...")
+    ap.add_argument("--seeds", default="0")
+    args = ap.parse_args(argv)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from real_data import _truth_scores  # studies/real_data.py
+
+    from erti.simulate import load_scene_file
+
+    truth = load_scene_file(DATA / "truth" / "staircase.yaml")
+    truth = truth[0] if isinstance(truth, tuple) else truth
+    variants = [tuple(float(x) for x in v.split(":")) for v in args.variants.split(",")]
+    seeds = [int(s) for s in args.seeds.split(",")]
+    for stem in args.files or FILES:
+        meas = read_measurement(DATA / f"{stem}.mat")
+        for fraction, tau_ps in variants:
+            irf = tail_irf(1e-10, fraction, tau_ps * 1e-12, meas.bin_width_s)
+            for seed in seeds:
+                res = reconstruct(meas.replace(irf=irf), preset_settings("default"), seed=seed)
+                extra = ""
+                if stem.startswith("staircase"):
+                    t = _truth_scores(res, truth)
+                    steps = " ".join(f"{100 * x:.1f}" for x in t["steps_m"])
+                    extra = f"  survey {t['near_ok']}/{t['near_total']}  steps {steps} cm"
+                print(
+                    f"{stem:20s} f {fraction:4.2f} tau {tau_ps:4.0f} ps seed {seed}: chi2/dof "
+                    f"{res.diagnostics['fit']['chi2_per_dof']:.4f}  ceiling "
+                    f"{res.ceiling.height_m:.3f} m{extra}",
+                    flush=True,
+                )
+
+
+if __name__ == "__main__":
+    main()
