@@ -150,30 +150,30 @@ def ceiling_support(post: Posterior, state: State) -> float:
     return float(np.sum(state.loglik) - without)
 
 
-def _split_note(facets: list[FacetEstimate]) -> list[str]:
-    """One note naming the facets whose existence the chains disagree on, if any."""
-    wedges = [f.wedge for f in facets if f.existence_split]
+def _facets_note(facets: list[FacetEstimate], flagged, what: str) -> list[str]:
+    """One note naming the wedges of the ``flagged`` facets (``what`` says what they are,
+    with ``{wedges}`` for the list), or none."""
+    wedges = [f.wedge for f in facets if flagged(f)]
     if not wedges:
         return []
-    return [
-        f"{len(wedges)} facet(s) held by one chain and not by another (existence differs by "
-        f">= {EXISTENCE_SPLIT:g} between chains), in wedges {', '.join(map(str, wedges))}: "
-        "their existence probability measures the chains' disagreement, not the "
-        "posterior's uncertainty (docs/inference.md, section 8)"
-    ]
+    return [f"{len(wedges)} facet(s) " + what.format(wedges=", ".join(map(str, wedges)))]
 
 
-def _shadow_note(facets: list[FacetEstimate]) -> list[str]:
-    """One note naming the facets seen only by their shadow, if any."""
-    wedges = [f.wedge for f in facets if f.shadow_only]
-    if not wedges:
-        return []
-    return [
-        f"{len(wedges)} facet(s) seen only by their shadow (own light below "
-        f"{OWN_LIGHT_SIGMAS:g} sigma of a bin, shadow above {SHADOW_SIGMAS:g} sigma), in "
-        f"wedges {', '.join(map(str, wedges))}: they explain light missing behind them, "
-        "not light of their own (docs/open-side.md)"
-    ]
+#: The notes on facets, as (predicate, text) for :func:`_facets_note`.
+FACET_NOTES = (
+    (
+        lambda f: f.existence_split,
+        f"held by one chain and not by another (existence differs by >= {EXISTENCE_SPLIT:g} "
+        "between chains), in wedges {wedges}: their existence probability measures the "
+        "chains' disagreement, not the posterior's uncertainty (docs/inference.md, section 8)",
+    ),
+    (
+        lambda f: f.shadow_only,
+        f"seen only by their shadow (own light below {OWN_LIGHT_SIGMAS:g} sigma of a bin, "
+        f"shadow above {SHADOW_SIGMAS:g} sigma), in wedges {{wedges}}: they explain light "
+        "missing behind them, not light of their own (docs/open-side.md)",
+    ),
+)
 
 
 def facet_light_diagnostics(post: Posterior, state: State) -> list[dict[str, float]]:
@@ -345,8 +345,7 @@ def assemble(
             "MAP values reported"
             for k in fs.fallback
         ]
-        + _split_note(facets)
-        + _shadow_note(facets)
+        + [n for flagged, what in FACET_NOTES for n in _facets_note(facets, flagged, what)]
     )
     diagnostics = {
         "rhat": {k: _number(v.rhat) for k, v in scalars.items()},
