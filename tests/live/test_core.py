@@ -63,6 +63,10 @@ def test_snapshot_is_a_full_reconstruction_and_finds_the_box(box_measurement):
         assert 0.0 <= f.existence_probability <= 1.0
         assert set(f.std) == {"distance_m", "height_m", "albedo", "orientation_rad"}
         assert all(v >= 0 for v in f.std.values())
+        # own light and shadow as in the batch result; the box casts no black shadows
+        light = f.diagnostics["light"]
+        assert light["own_counts"] >= 0 and light["shadow_counts"] >= 0
+        assert not f.shadow_only
     # the box's nearest walls (truth known) are found in most wedges
     acc = evaluate(snap, meas.truth)
     assert acc.recovered_fraction >= 0.75, acc

@@ -52,6 +52,7 @@ __all__ = [
     "assemble",
     "facet_diagnostics",
     "facet_light_diagnostics",
+    "facet_notes",
     "summarise_fine_level",
 ]
 
@@ -174,6 +175,11 @@ FACET_NOTES = (
         "missing behind them, not light of their own (docs/open-side.md)",
     ),
 )
+
+
+def facet_notes(facets: list[FacetEstimate]) -> list[str]:
+    """The notes of :data:`FACET_NOTES` that apply to ``facets``."""
+    return [n for flagged, what in FACET_NOTES for n in _facets_note(facets, flagged, what)]
 
 
 def facet_light_diagnostics(post: Posterior, state: State) -> list[dict[str, float]]:
@@ -345,7 +351,7 @@ def assemble(
             "MAP values reported"
             for k in fs.fallback
         ]
-        + [n for flagged, what in FACET_NOTES for n in _facets_note(facets, flagged, what)]
+        + facet_notes(facets)
     )
     diagnostics = {
         "rhat": {k: _number(v.rhat) for k, v in scalars.items()},

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from erti.inference.assemble import facet_light_diagnostics
 from erti.inference.init import _ceiling_fit_score, tail_fields, wall_templates
 from erti.inference.levels import build_moves, build_posterior
 from erti.inference.nuisance import build_nuisance, gate_efficiency, marginal_terms
@@ -141,7 +142,9 @@ def summarise(
         The post-processed MAP.
     stats : list of dict
         Per facet (wedge order): ``wedge`` (local), ``map``, ``mean``, ``std`` (physical
-        rows of 4) and ``existence``, as :func:`erti.inference.summary.facet_statistics`.
+        rows of 4) and ``existence``, as :func:`erti.inference.summary.facet_statistics`,
+        and ``light``, the facet's own light and shadow
+        (:func:`erti.inference.assemble.facet_light_diagnostics`).
     fallback : list of int
         Wedges (local indices) reported at their MAP values.
     """
@@ -160,9 +163,17 @@ def summarise(
     )
     stats = facet_statistics(state, post, [chain], match_radius_m=s.match_radius_m)
     stats, fallback = coherent_estimates(stats, post, state, s.max_mean_loglik_loss)
+    lights = facet_light_diagnostics(post, state)
     plain = [
-        {"wedge": f.wedge, "map": f.map, "mean": f.mean, "std": f.std, "existence": f.existence}
-        for f in stats
+        {
+            "wedge": f.wedge,
+            "map": f.map,
+            "mean": f.mean,
+            "std": f.std,
+            "existence": f.existence,
+            "light": light,
+        }
+        for f, light in zip(stats, lights, strict=True)
     ]
     return state, plain, fallback
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from erti.errors import ErtiError
 from erti.geometry import facet_endpoints
+from erti.inference.assemble import facet_notes
 from erti.live import _engine
 from erti.live.data import LiveData
 from erti.live.settings import LiveSettings
@@ -520,8 +521,10 @@ class LiveReconstruction:
                         existence_probability=float(f["existence"]),
                         std={key: float(v) for key, v in zip(_KEYS, f["std"], strict=True)},
                         map={key: float(v) for key, v in zip(_KEYS, f["map"], strict=True)},
+                        diagnostics={"light": f["light"]},
                     )
                 )
+        notes += facet_notes(facets)
         trace_ceiling = self._ceiling_trace(self.settings.samples_per_run)
         tc = np.asarray(trace_ceiling)
         ceiling = CeilingEstimate(
