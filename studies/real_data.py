@@ -240,6 +240,47 @@ def _truth_scores(result: Reconstruction, truth) -> dict:
     }
 
 
+def _survey_misses(result: Reconstruction, truth) -> list[tuple[str, float]]:
+    """Per surveyed wedge whose nearest facet misses the survey by > 10 cm: a phrase
+    (the wedge's azimuths, the surveyed nearest surface, the nearest facet) and the angle
+    (deg) between the wedge's nearer edge and the nearer drawn end of that surface."""
+    import math
+
+    from erti.evaluate import ray_distances
+
+    near, got = _surveyed_nearest(truth, result), _nearest_m(result)
+    out = []
+    for w in result.wedges:
+        k = w.index
+        if k not in near or (k in got and abs(got[k] - near[k]) <= 0.10):
+            continue
+        theta = np.linspace(w.theta_min_rad, w.theta_max_rad, 64)
+        j = int(np.argmin(ray_distances(truth, theta).min(axis=1)))
+        lo, hi = math.degrees(w.theta_min_rad), math.degrees(w.theta_max_rad)
+        facet = f"nearest facet at {got[k]:.2f} m" if k in got else "no facet"
+        note = ""
+        if k in got and got[k] < near[k] - 0.10:
+            # a facet in front of the surveyed surface: does a drawn surface just beyond
+            # the wedge's edges (1 deg) stand at its range?
+            wide = np.radians(np.linspace(lo - 1.0, hi + 1.0, 96))
+            reach = ray_distances(truth, wide).min(axis=1)
+            match = [i for i in range(len(truth.walls)) if abs(reach[i] - got[k]) <= 0.10]
+            if match:
+                j = match[0]
+                note = f" (a drawn surface at {reach[j]:.2f} m within 1 deg of the wedge)"
+        wall = truth.walls[j]
+        ends = [math.degrees(math.atan2(p[1], p[0])) for p in (wall.p0, wall.p1)]
+        gap = min(min(abs(e - lo), abs(e - hi)) for e in ends)
+        out.append(
+            (
+                f"wedge {k} ({lo:.1f}-{hi:.1f} deg): surveyed {near[k]:.2f} m, {facet}"
+                f"{note}; that surface's drawn end {gap:.1f} deg from the wedge's edge",
+                gap,
+            )
+        )
+    return out
+
+
 def _nearest_m(result: Reconstruction) -> dict[int, float]:
     """Wedge -> range of its nearest facet (m)."""
     return {k: f.distance_m for k, f in _nearest(result).items()}
@@ -332,6 +373,31 @@ def _terms_section(runs: dict, ref: Reconstruction, truth) -> list[str]:
         add(
             f"| {label} | {t['near_ok']}/{t['near_total']} ({100 * frac:.0f} %) | "
             f"{t['near_missing']} | {steps} |"
+        )
+    if "staircase_30s" in runs:
+        counts = []
+        for label, res in (("erti", runs["staircase_30s"][1]), ("the authors", ref)):
+            misses = _survey_misses(res, truth)
+            counts.append((label, sum(g <= 1.0 for _, g in misses), len(misses)))
+            if misses:
+                add("")
+                add(
+                    f"Wedges where {label} (staircase_30s) miss the survey: "
+                    + "; ".join(m for m, _ in misses)
+                    + "."
+                )
+        width = float(
+            np.degrees(np.median([w.theta_max_rad - w.theta_min_rad for w in ref.wedges]))
+        )
+        add("")
+        possessive = {"erti": "erti's", "the authors": "the authors'"}
+        add(
+            " and ".join(f"{n} of {possessive[label]} {total}" for label, n, total in counts)
+            + " misses lie within 1 degree of a drawn end of the surface they concern (the "
+            f"wedges are {width:.1f} degrees wide). One degree is 2 cm at the steps' 1.1 m "
+            "and the wedge edges are the spots' nominal angles, so such a miss tests the "
+            "placement of the wedge edges and of the drawn ends as much as the "
+            "reconstruction."
         )
     add("")
     dwells = [n for n in ("staircase_10s", "staircase_20s", "staircase_30s") if n in runs]
