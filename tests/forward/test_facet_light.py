@@ -86,3 +86,23 @@ def test_the_farther_facet_casts_no_shadow_on_the_nearer():
 def test_an_index_out_of_range_is_refused():
     with pytest.raises(ErtiError, match="index 2 out of range for 2 facets"):
         facet_light([[1, 1, 1, 0], [2, 2, 1, 0]], 2, None, 0.03, 0.0, BIN_S, 100)
+
+
+@pytest.mark.parametrize("index", [0.5, True, "0", None])
+def test_an_index_that_is_not_an_integer_is_refused(index):
+    with pytest.raises(ErtiError, match="index must be an integer"):
+        facet_light([[1, 1, 1, 0], [2, 2, 1, 0]], index, None, 0.03, 0.0, BIN_S, 100)
+
+
+@pytest.mark.parametrize(
+    "facets, words",
+    [
+        ("abc", "facets must be numbers"),
+        ([[1, 1, 1, 0, 5]], r"shape \(n, 4\)"),
+        ([[float("nan"), 1, 1, 0]], "NaN or infinite"),
+        ([[-1, 1, 1, 0]], "distance_m must be > 0"),
+    ],
+)
+def test_bad_facets_are_refused_in_one_line(facets, words):
+    with pytest.raises(ErtiError, match=words):
+        facet_light(facets, 0, None, 0.03, 0.0, BIN_S, 100)

@@ -14,6 +14,7 @@ import numpy as np
 
 from erti.errors import ErtiError
 from erti.forward import kernels
+from erti.limits import short_repr
 
 __all__ = [
     "FacetLight",
@@ -71,7 +72,12 @@ def kernel_inputs(
     ErtiError
         On any impossible value, naming it.
     """
-    arr = np.asarray(facets, dtype=float)
+    try:
+        arr = np.asarray(facets, dtype=float)
+    except (TypeError, ValueError):
+        raise ErtiError(
+            f"{source}: facets must be numbers of shape (n, 4), got {short_repr(facets)}"
+        ) from None
     if arr.size == 0:
         arr = np.zeros((0, 4))
     if arr.ndim == 1:
@@ -271,8 +277,10 @@ def facet_light(
     without light of its own, docs/open-side.md) has ``own`` far below ``shadow``.
     Arguments as :func:`wedge_transient`; ``index`` counts the rows of ``facets``.
     """
-    rows = np.asarray(facets, dtype=float).reshape(-1, 4)
-    if not 0 <= int(index) < rows.shape[0]:
+    rows = kernel_inputs(facets, ceiling, half_angle_rad, width_factor=width_factor).facets
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+        raise ErtiError(f"index must be an integer, got {short_repr(index)}")
+    if not 0 <= index < rows.shape[0]:
         raise ErtiError(f"index {index} out of range for {rows.shape[0]} facets")
     args = (ceiling, half_angle_rad, first_bin_s, bin_width_s, num_bins, irf)
     full = wedge_transient(rows, *args, width_factor=width_factor)
