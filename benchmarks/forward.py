@@ -5,7 +5,8 @@ Scene: a facet at 1.1 m (0.6 m tall) in front of a facet at 2.4 m (3 m tall), a 
 64 ps from t = 0; Gaussian instrument response of FWHM 300 ps (the order of the 2020
 SPAD + laser jitter; 15 samples at 64 ps). Reports the median over many repeats, after JIT
 warm-up, of (a) a Python call of a numba wrapper and (b) N calls inside one numba
-function, divided by N.
+function, divided by N; and (c) one :func:`erti.forward.facet_light` call (the own light
+and shadow every reported facet gets: two validated transients).
 
 Run: ``.venv/bin/python benchmarks/forward.py``
 """
@@ -18,7 +19,7 @@ import time
 import numba
 import numpy as np
 
-from erti.forward import gaussian_loglik, model_into, model_loglik, work_size
+from erti.forward import facet_light, gaussian_loglik, model_into, model_loglik, work_size
 from erti.irf import gaussian_irf
 
 NUM_BINS = 781
@@ -107,6 +108,16 @@ def main() -> None:
         many_calls(num_calls, *args_no_irf)
         per[i] = (time.perf_counter() - t) / num_calls
     print(f"inside numba, without IRF:               median {np.median(per) * 1e6:.2f} us")
+    # what each reported facet costs the result's diagnostics (docs/inference.md, section 6)
+    facet_light(facets, 0, (zc, ac), HALF_ANGLE_RAD, 0.0, BIN_WIDTH_S, NUM_BINS, irf)
+    light = np.empty(2000)
+    for i in range(light.size):
+        t = time.perf_counter()
+        facet_light(facets, 0, (zc, ac), HALF_ANGLE_RAD, 0.0, BIN_WIDTH_S, NUM_BINS, irf)
+        light[i] = time.perf_counter() - t
+    print(
+        f"facet_light (own light and shadow), from Python: median {np.median(light) * 1e6:.1f} us"
+    )
 
 
 if __name__ == "__main__":
