@@ -22,6 +22,7 @@ from erti.errors import ErtiError
 from erti.inference.init import prepare_level
 from erti.inference.run import reconstruct
 from erti.inference.settings import ReconstructionSettings
+from erti.scene import Cylinder
 from erti.simulate import Acquisition, load_scene, simulate
 
 PEDESTAL_F = 0.33
@@ -72,6 +73,28 @@ def test_pedestal_fraction_recovered_and_not_invented(with_effects, without_effe
     assert g.nuisance.estimates["pedestal"]["fraction"] == pytest.approx(truth, abs=0.03)
     _, g0 = prepare_level(without_effects, s)
     assert abs(g0.nuisance.estimates["pedestal"]["fraction"]) < 0.02
+
+
+@pytest.fixture(scope="module")
+def near_object_scene(scene):
+    """The empty room with a cylinder whose light reaches the pre-hidden window
+    (nearest surface 0.49 m, 1 m tall: ranges 0.49-1.1 m) in a few of its wedges."""
+    s, a = scene
+    cyl = Cylinder(center=(-0.5, 0.4), radius_m=0.15, height_m=1.0, albedo=0.8)
+    return dataclasses.replace(s, cylinders=(*s.cylinders, cyl)), a
+
+
+@pytest.mark.parametrize("fraction", [0.0, PEDESTAL_F])
+def test_pedestal_not_confused_with_a_near_object(near_object_scene, fraction):
+    """A hidden surface inside the pre-hidden window lights it in its own wedges only:
+    the fraction stays what the simulator put in (not the object's light). Before the
+    fraction was a median over flat windows, this scene gave ~2-18x the wedges' mean."""
+    s, a = near_object_scene
+    meas = simulate(s, dataclasses.replace(a, pedestal_fraction=fraction), rng=2)
+    _, g = prepare_level(meas, ReconstructionSettings())
+    est = g.nuisance.estimates["pedestal"]
+    assert est["fraction"] == pytest.approx(fraction / (1 + fraction), abs=0.03)
+    assert est["flat_wedges"] < g.nuisance.prior_mean.shape[0]  # the object's were left out
 
 
 def test_visible_delay_recovered_and_absent_feature_left_out(with_effects, without_effects):

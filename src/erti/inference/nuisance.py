@@ -24,6 +24,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 
@@ -41,6 +42,10 @@ _HALF_C = 0.5 * SPEED_OF_LIGHT_M_PER_S
 #: after the gate opens (0.37-0.66 m) and before the nearest hidden surface (>= 1.0 m).
 #: Only the pedestal (and the visible-side residue) lives here.
 PRE_HIDDEN_WINDOW_M = (0.70, 0.90)
+
+#: A wedge's pre-hidden window counts as flat (pedestal only) when the means of its first
+#: and last thirds differ by at most this many standard deviations of their difference.
+FLATNESS_SIGMAS = 4.0
 
 #: Range (m) in which the late-light onset (the data's ceiling onset) is looked for.
 ONSET_SEARCH_M = (2.8, 5.0)
@@ -139,19 +144,60 @@ def _pedestal(y, inv_var, gate, centres_m, counts):
         return None, "pedestal: the gate holds no bins in the pre-hidden window"
     ybar = y[:, gate].mean(axis=1)  # (L,) mean difference over the gate
     early = y[:, window].mean(axis=1)  # (L,) mean difference before hidden light
-    denom = float(np.sum(ybar**2))
-    if not denom > 0:
-        return None, "pedestal: the wedges hold no net signal"
-    # (N.1) least-squares fraction through the origin over wedges: early_k ~ f ybar_k
-    f = float(np.sum(early * ybar) / denom)
+    var_t = np.where(inv_var > 0, 1.0 / np.where(inv_var > 0, inv_var, 1.0), 0.0)
+    # a flat level is the same in the window's first and last thirds; hidden light
+    # there (a surface nearer than the window's end) rises or falls across it
+    idx = np.flatnonzero(window)
+    third = max(idx.size // 3, 1)
+    first, last = idx[:third], idx[-third:]
+    step = y[:, last].mean(axis=1) - y[:, first].mean(axis=1)
+    step_sd = np.sqrt(var_t[:, first].sum(axis=1) + var_t[:, last].sum(axis=1)) / third
+    flat = np.abs(step) <= FLATNESS_SIGMAS * step_sd
+    signal = (ybar > 0) & flat
+    if not signal.any():
+        return None, (
+            f"pedestal: every wedge holds hidden light in the pre-hidden window "
+            f"{PRE_HIDDEN_WINDOW_M[0]:.2f}-{PRE_HIDDEN_WINDOW_M[1]:.2f} m, so the pedestal "
+            "is left out"
+        )
+    # (N.1) robust regression through the origin, early_k ~ f ybar_k, over the wedges whose
+    # window is flat: a hidden surface nearer than the window's end lights its own wedges
+    # only; those it lights without a slope are outliers of the fit (Cauchy loss on the
+    # noise-normalised residuals, started from the median ratio)
+    noise = np.sqrt(var_t[:, window].sum(axis=1)) / window.sum()  # of a window mean
+    e, yb, sd = early[signal], ybar[signal], np.maximum(noise[signal], 1e-12)
+    f0 = float(np.median(e / yb))
+    # 2.385 robust sd: the Cauchy loss's 95 %-efficiency constant (Holland & Welsch 1977);
+    # then weighted least squares over the wedges within 3 robust sd of that fit
+    # (reweighted least squares, Rousseeuw & Leroy 1987)
+    scale = _robust_std((e - f0 * yb) / sd)
+    f = f0
+    if scale > 0:
+        fit = least_squares(
+            lambda x: (e - x[0] * yb) / sd, [f0], loss="cauchy", f_scale=2.385 * scale
+        )
+        r = (e - float(fit.x[0]) * yb) / sd
+        inlier = np.abs(r) <= 3.0 * _robust_std(r)
+        w = (yb / sd) ** 2 * inlier
+        f = float(np.sum(w * e / yb) / np.sum(w)) if w.sum() > 0 else float(fit.x[0])
+    if f > 1.0:
+        # hidden light is not negative, so a flat level cannot exceed the wedge's mean
+        # over the gate (f <= 1): the window holds hidden light in most wedges
+        return None, (
+            f"pedestal: hidden light arrives before {PRE_HIDDEN_WINDOW_M[1]:.2f} m in most "
+            "wedges (no pre-hidden window), so the pedestal is left out"
+        )
+    f = max(f, 0.0)  # a pedestal is light: not negative
     # Prior std per wedge: the spread of early_k - f ybar_k over wedges, less the noise
     # of a window mean (sum of the window's variances / n^2), floored at that noise.
-    var_t = np.where(inv_var > 0, 1.0 / np.where(inv_var > 0, inv_var, 1.0), 0.0)
-    noise = np.sqrt(var_t[:, window].sum(axis=1)) / window.sum()
-    spread = _robust_std(early - f * ybar)
+    spread = _robust_std((early - f * ybar)[signal])  # over the flat wedges
     std = np.sqrt(np.maximum(spread**2 - np.median(noise) ** 2, 0.0) + noise**2)
     col = _gate_efficiency(counts, gate, window)
-    est = {"fraction": f, "fraction_spread": spread / max(float(np.median(np.abs(ybar))), 1e-12)}
+    est = {
+        "fraction": f,
+        "fraction_spread": spread / max(float(np.median(np.abs(ybar))), 1e-12),
+        "flat_wedges": int(signal.sum()),
+    }
     return (col, f * ybar, std, est), None
 
 
