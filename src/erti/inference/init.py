@@ -164,9 +164,51 @@ def _fit_ceiling(
     scores = [_ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z)[0] for z in coarse]
     z0 = float(coarse[int(np.argmax(scores))])
     fine = np.arange(max(z_lo, z0 - 0.12), min(z_hi, z0 + 0.12) + 1e-9, 0.02)
+    # the score peaks within ~5 cm of a low ceiling, between the coarse grid's points:
+    # also search about the sharpest steps of the wedges' summed difference (a ceiling
+    # first returns light at range z_c in every wedge at once)
+    for zs in _onset_candidates(y, inv_var, centres_m, gate_idx, z_lo, z_hi):
+        fine = np.concatenate([fine, np.arange(zs - 0.06, zs + 0.06 + 1e-9, 0.02)])
+    fine = np.unique(np.round(fine[(fine >= z_lo) & (fine <= z_hi)], 6))
     results = [_ceiling_fit_score(y, inv_var, half_angle, t0, bw, irf, ranges, z) for z in fine]
     j = int(np.argmax([r[0] for r in results]))
     return float(fine[j]), max(results[j][1], 0.0)
+
+
+#: Box width (m) of the step statistic that proposes ceiling heights, and how many steps.
+ONSET_BOX_M = 0.05
+NUM_ONSET_CANDIDATES = 3
+
+
+def _onset_candidates(y, inv_var, centres_m, gate_idx, z_lo, z_hi) -> list[float]:
+    """Ranges (m) of the sharpest rises of the wedges' summed difference in ``[z_lo, z_hi]``.
+
+    The statistic at bin ``t`` is the difference of the summed difference's means over
+    the boxes of ``ONSET_BOX_M`` after and before ``t``, divided by its noise; the
+    ``NUM_ONSET_CANDIDATES`` largest local maxima are returned.
+    """
+    lo_i, hi_i = gate_idx[0], gate_idx[-1] + 1
+    total = y[:, lo_i:hi_i].sum(axis=0)
+    var = np.where(inv_var > 0, 1.0 / np.where(inv_var > 0, inv_var, 1.0), 0.0)
+    total_var = var[:, lo_i:hi_i].sum(axis=0)
+    r = centres_m[lo_i:hi_i]
+    n = max(int(round(ONSET_BOX_M / max(float(np.median(np.diff(r))), 1e-9))), 1)
+    if r.size < 2 * n + 1:
+        return []
+    c = np.concatenate([[0.0], np.cumsum(total)])
+    cv = np.concatenate([[0.0], np.cumsum(total_var)])
+    t = np.arange(n, r.size - n)
+    after = (c[t + n] - c[t]) / n
+    before = (c[t] - c[t - n]) / n
+    sd = np.sqrt((cv[t + n] - cv[t - n]) / n**2)
+    stat = np.where(sd > 0, (after - before) / np.where(sd > 0, sd, 1.0), 0.0)
+    peak = (
+        np.flatnonzero((stat[1:-1] >= stat[:-2]) & (stat[1:-1] > stat[2:]) & (stat[1:-1] > 0)) + 1
+    )
+    rt = r[t]
+    peak = peak[(rt[peak] >= z_lo) & (rt[peak] <= z_hi)]
+    best = peak[np.argsort(-stat[peak])[:NUM_ONSET_CANDIDATES]]
+    return [float(rt[i]) for i in best]
 
 
 def tail_fields(bin_width_s: float, settings, efficiency: np.ndarray) -> dict:
