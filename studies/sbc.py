@@ -17,11 +17,18 @@ docs/calibration.md and docs/figures/sbc_*.png are written.
 
 Run: ``.venv/bin/python studies/sbc.py [--rooms 50] [--preset default|reduced]
 [--records sbc_records.jsonl] [--report-only]``
+
+An experiment on one arm with changed settings, printing its coverage without touching
+the docs (its own records file)::
+
+    .venv/bin/python studies/sbc.py --records nonuis.jsonl --runs "model:as measured" \
+        --set pedestal=false --set interreflection=false --summary-only
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import subprocess
@@ -29,6 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from erti.calibration import (
     LEVELS,
@@ -102,39 +110,59 @@ def load_records(path: Path) -> dict[tuple[str, str, int], RoomCalibration]:
 READING = [
     "* **Which code.** These records were produced with the defaults of the revision",
     "  named above: pedestal and interreflection-tail nuisance terms on, ceiling step",
-    "  0.004 and the annealed burn-in (`anneal_temperature: 10`, docs/inference.md",
-    "  section 8.5). The previous run (revision fa70577, without the tail) gave the same",
-    "  figures within a few points (nearest range 60 % / 81 %, ceiling 72 % / 80 %,",
-    "  model arm); an earlier one (revision 211d0b6: no pedestal, ceiling step 0.02, no",
-    "  annealing) 61 % / 86 % and 76 % / 94 %, with a median worst R-hat of 1.47.",
-    "* **Mixing still limits everything.** The median worst split R-hat is 1.17-1.21",
-    "  (was 1.47-1.49 before annealing) and the per-room ESS of the ceiling table's last",
-    "  column is 26-35, but a wedge's nearest range has a median ESS of ~10 out of 1500",
-    "  draws. SBC then tests the spread of two slowly moving chains more than the",
-    "  posterior; its one-per-room ranks are coarse and have little power. The nearest",
-    "  range's 95 % coverage rises from 76 % (ESS < 10) to 87-88 % (ESS 10-100).",
-    "* **Nearest range**: the intervals under-cover (model and simulator arms alike: 60 %",
-    "  and 82 % for 68 % and 95 %) and the pooled ranks slope down (figure: the truth sits",
-    "  below the draws more often than above, i.e. the posterior's nearest facet tends to",
-    "  lie behind the true one). One mechanism pushes that way: a draw that lacks the",
-    "  wedge's nearest facet takes the next surface or `inf`; this study did not isolate",
-    "  how much of the slope it explains. The one-wedge-per-room ranks do not see it (KS",
-    "  p 0.99); the pooled ranks clearly (p 3e-08), but their p-values overstate",
-    "  independence.",
-    "* **Ceiling**: the posterior intervals are 78 % (model) and 72 % (simulator) at 68 %",
-    "  and under-cover at 95 % (82 %, 80 %). The negative control hardly changes them",
-    "  (64-70 %, 74-78 %): the ceiling interval is still set more by where the chains sat",
-    "  than by the likelihood's width, so the ceiling's calibration is **not shown** by",
-    "  this study.",
+    "  0.004, the annealed burn-in (`anneal_temperature: 10`, docs/inference.md",
+    "  section 8.5), the pedestal fraction robust to objects nearer than 0.9 m",
+    "  (docs/model.md N.1) and the ceiling search about the data's onsets",
+    "  (docs/inference.md section 1). Before the last two (revision 2b518c4), 9 of the",
+    "  50 rooms started their chains 0.4-3.2 m from the true ceiling (a near object",
+    "  read as a pedestal 2-18x the wedges' light, or a low ceiling's narrow score",
+    "  peak missed) and never found it: ceiling 78 % / 82 %, nearest range 60 % / 82 %",
+    "  (model arm). Now every room starts within 3 cm of its ceiling",
+    "  (`tests/inference/test_init.py`).",
+    "* **Ceiling: too wide, and why.** The posterior intervals now over-cover (model",
+    "  arm 100 % / 100 %, simulator 96 % / 100 %) and the ranks are humped (KS p 0.003",
+    "  and 0.005): the truth sits nearer the posterior's centre than its width says.",
+    "  The spread of the ranks, `sd(Phi^-1(rank))`, is 0.44 (model) and 0.55 (simulator)",
+    "  where an exact posterior gives 1. The cause is a known approximation of the",
+    "  likelihood: it treats successive differences `y_k = c_(k+1) - c_k` as",
+    "  independent, but they share a histogram, and the ceiling moves every wedge's",
+    "  light alike, so its information telescopes (`sum_k y_k = c_L - c_0`). The",
+    "  sandwich of that misspecified likelihood predicts, with the facets held at the",
+    "  truth, an error sd of 0.23-0.40 x the posterior sd (median 0.30;",
+    "  `python studies/difference_correlation.py --records RECORDS` checks its algebra",
+    "  against dense matrices and prints these figures); the facets' trade-offs with",
+    "  the ceiling widen the real errors towards the 0.44 observed. The control agrees:",
+    "  claiming half the noise doubles the ratio to 0.80 (model) and 0.88 (simulator),",
+    "  close to 1, which is why the control no longer fails for the ceiling (74 % /",
+    "  94 %). The same approximation is harmless for one wedge's own light (with every",
+    "  wedge free, a wedge amplitude's marginal variance is `v_k + v_(k+1)` under both",
+    "  likelihoods). The exact Gaussian likelihood of the differences is known in",
+    "  closed form (docs/inference.md section 3) but couples adjacent wedges (their",
+    "  amplitudes' posterior correlation -0.5), which single-wedge moves would mix",
+    "  slowly; it is not built. The ceiling's reported interval (MAP +- z std) covers",
+    "  68 % / 98 % (model) and 62 % / 94 % (simulator): near nominal, but only because",
+    "  a too-wide std meets a MAP that is a noisier estimate than the posterior mean.",
+    "* **Nuisance terms are not the cause.** The model arm with the pedestal and the",
+    "  interreflection tail off (`--runs 'model:as measured' --set pedestal=false --set",
+    "  interreflection=false --summary-only`): ceiling 96 % / 100 %, ranks KS p 0.011;",
+    "  nearest range 63 % / 87 %, the same as with them.",
+    "* **Nearest range: limited by mixing.** 63 % / 87 % in both arms (was 60 % / 82 %),",
+    "  reported 61 % / 86 %. The 95 % interval covers 92 % (model) and 88 % (simulator)",
+    "  of the wedges whose trace has an ESS of 10-100 and 83-85 % of those below 10",
+    "  (the median is ~10 of 1500 draws): the misses are wedges whose two chains sit in",
+    "  different modes, so the interval is the spread within a mode. The pooled ranks",
+    "  slope down (the posterior's nearest facet lies behind the true one more often",
+    "  than in front); the one-wedge-per-room ranks, with little power, pass (KS p",
+    "  0.066 and 0.052).",
     "* **Negative control** (counts x4: a likelihood claiming half the true noise): on",
-    "  the nearest range it fails as it must, in both arms (68 %: 41 % and 42 %; 95 %:",
-    "  62 % and 61 %; pooled ranks not uniform, p 2e-80 and 1e-93), so the machinery sees",
-    "  over-confidence; on the ceiling it does not fail, for the reason above.",
-    "* **Target** (68 % and 95 % within +- 5 points over >= 50 rooms): **not met** for",
-    "  the nearest range (68 %: 60 %; 95 %: 82 %) nor, convincingly, for the ceiling",
-    "  (95 %: 80-82 %; its control does not fail). Neither the annealed burn-in nor the",
-    "  tail changed the nearest range's coverage; what limits it is the chains'",
-    "  mode-sticking (docs/inference.md, section 8.5).",
+    "  the nearest range it fails as it must, in both arms (68 %: 44 %; 95 %: 67 % and",
+    "  65 %; pooled ranks p 3e-83 and 2e-88); on the ceiling its coverage falls from",
+    "  100 % to 74-82 % (68 %) but does not fall below nominal, for the reason above.",
+    "* **Target** (68 % and 95 % within +- 5 points over >= 50 rooms): **not met**. The",
+    "  nearest range under-covers (68 %: 63 %; 95 %: 87 %) because of the chains'",
+    "  mode-sticking (docs/inference.md, section 8.5); the ceiling over-covers because",
+    "  the likelihood of independent differences understates what the data say about",
+    "  it (conservative, not over-confident).",
 ]
 
 
@@ -438,11 +466,27 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--records", type=Path, default=Path("sbc_records.jsonl"))
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument(
+        "--runs",
+        help='only these "arm:control" runs, comma-separated (e.g. "model:as measured")',
+    )
+    ap.add_argument("--set", action="append", default=[], help="KEY=VALUE setting override")
+    ap.add_argument(
+        "--summary-only",
+        action="store_true",
+        help="print the coverage and rank tests; do not write docs/ (for experiments)",
+    )
+    ap.add_argument(
         "--code-revision",
         help="revision that produced the records, for the page (default: git HEAD)",
     )
     args = ap.parse_args(argv)
-    settings = PRESETS[args.preset]
+    changes = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"error: --set {item!r}: expected KEY=VALUE")
+        changes[key] = yaml.safe_load(value)
+    settings = dataclasses.replace(PRESETS[args.preset], **changes)
     records = load_records(args.records)
     if not args.report_only:
         # the three runs SBC needs first, room by room; the simulator's control last
@@ -450,6 +494,9 @@ def main(argv: list[str] | None = None) -> None:
             [("model", "as measured"), ("model", "counts x4"), ("simulator", "as measured")],
             [("simulator", "counts x4")],
         ]
+        if args.runs:
+            wanted = {tuple(r.split(":", 1)) for r in args.runs.split(",")}
+            passes = [[r for r in runs if r in wanted] for runs in passes]
         with args.records.open("a", encoding="utf-8") as out:
             for runs in passes:
                 for room in range(args.rooms):
@@ -483,6 +530,19 @@ def main(argv: list[str] | None = None) -> None:
             if len(rooms) < 2:
                 continue
             summaries[(arm, control)] = summarise(rooms, rng=args.seed)
+            if args.summary_only:
+                sm = summaries[(arm, control)]
+                print(
+                    f"{arm}, {control} ({sm.num_rooms} rooms): ceiling posterior "
+                    + " / ".join(_cov(c) for c in sm.ceiling_coverage)
+                    + ", reported "
+                    + " / ".join(_cov(c) for c in sm.ceiling_reported_coverage)
+                    + f", ranks KS p {_p(sm.ceiling_uniformity.ks_p_value)}; nearest posterior "
+                    + " / ".join(_cov(c) for c in sm.nearest_coverage)
+                    + ", reported "
+                    + " / ".join(_cov(c) for c in sm.nearest_reported_coverage)
+                )
+                continue
             tag = "control" if control != "as measured" else "measured"
             rank_figure(
                 rooms,
@@ -490,6 +550,8 @@ def main(argv: list[str] | None = None) -> None:
                 REPO / "docs" / "figures" / f"sbc_{arm}_{tag}.png",
                 args.seed,
             )
+    if args.summary_only:
+        return
     write_doc(summaries, records, args.preset, args.rooms, elapsed, args.seed, args.code_revision)
     print(f"wrote {REPO / 'docs' / 'calibration.md'}")
 
