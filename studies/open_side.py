@@ -109,6 +109,17 @@ def _analyse(stem: str, seed: int) -> Run:
     )
 
 
+def _holders(faint) -> str:
+    """Which chains hold the faint facets: ``chain 0``, ``chain 1``, ``both`` (or ``-``)."""
+    held = set()
+    for f, *_ in faint:
+        per_chain = f.diagnostics.get("existence", {})
+        held |= {name for name, p in per_chain.items() if p >= 0.5}
+    if not held:
+        return "-"
+    return "both" if len(held) > 1 else sorted(held)[0].replace("_", " ")
+
+
 def _left_wall_errors(res) -> dict[int, float]:
     """Wedge -> nearest facet's range minus the left wall's range in the wedge (m)."""
     out = {}
@@ -236,8 +247,9 @@ def main(argv=None) -> None:
 
     lines = [
         "| file | seed | faint facets (wedges) | existence probability | albedo / median | "
-        "own light (counts) | shadow on the wall behind (counts) | chains' MAP log posterior |",
-        "|---|---|---|---|---|---|---|---|",
+        "own light (counts) | shadow on the wall behind (counts) | chains' MAP log posterior | "
+        "held by (existence per chain >= 0.5) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for run in runs:
         fs = run.faint
@@ -247,7 +259,7 @@ def main(argv=None) -> None:
             f"{cell([f.existence_probability for f, *_ in fs], '.2f')} | "
             f"{cell([a for _, a, _, _ in fs], '.3f')} | {cell([o for *_, o, _ in fs], '.0f')} | "
             f"{cell([s for *_, s in fs], '.0f')} | "
-            f"{' / '.join(f'{v:.1f}' for v in run.chains_map)} |"
+            f"{' / '.join(f'{v:.1f}' for v in run.chains_map)} | {_holders(fs)} |"
         )
     lines += [
         "",
