@@ -1098,12 +1098,24 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
         )
     tall = [f.height_m for f in stair.facets if f.height_m > 1.5]
     capped = sum(abs(f.height_m - ref.ceiling.height_m) < 0.02 for f in ref.facets)
+    farthest: dict[int, object] = {}
+    for f in stair.facets:
+        if f.wedge not in farthest or f.distance_m > farthest[f.wedge].distance_m:
+            farthest[f.wedge] = f
+    reach = np.array([f.reaches_ceiling_probability for f in farthest.values()])
+    reach = reach[np.isfinite(reach)]
     if tall:
         out.append(
-            f"* **Wall heights are loosely determined.** erti's walls in staircase_30s "
+            f"* **Walls come out short of the ceiling.** erti's walls in staircase_30s "
             f"range from {min(tall):.1f} to {max(tall):.1f} m from wedge to wedge (the "
-            "room's walls surely reach the ceiling): the top of a wall and the ceiling "
-            "near it return light at nearly the same time. The authors' code has "
+            "room's walls surely reach the ceiling). The posterior probability that a "
+            "wedge's farthest facet reaches the ceiling (`reaches_ceiling_probability` "
+            f"of each facet) is at least 0.5 in {int(np.sum(reach >= 0.5))} of "
+            f"{reach.size} wedges (median {np.median(reach):.2f}): the model, not only "
+            "the point estimate, prefers walls that stop 0.4-2 m below the ceiling, so "
+            "the data hold less light than a full-height wall and the ceiling near it "
+            "would return at the ranges of the wall's top (3.4-4.3 m, the ceiling "
+            "plateau's ranges). The authors' code has "
             f"{capped} of its {len(ref.facets)} facets exactly at its ceiling height."
         )
     missed = []

@@ -152,6 +152,14 @@ class FacetEstimate:
         by_chain = [v for v in (self.diagnostics.get("existence") or {}).values() if v is not None]
         return len(by_chain) >= 2 and max(by_chain) - min(by_chain) >= EXISTENCE_SPLIT
 
+    @property
+    def reaches_ceiling_probability(self) -> float:
+        """Posterior probability that the facet reaches the ceiling: the fraction of its
+        matched samples whose height is at least that sample's ceiling height
+        (``diagnostics["reaches_ceiling_probability"]``; NaN without it)."""
+        p = self.diagnostics.get("reaches_ceiling_probability")
+        return float(p) if p is not None else math.nan
+
 
 #: :attr:`FacetEstimate.shadow_only`: own light below this many standard deviations of
 #: one bin of the wedge's data ...

@@ -112,3 +112,45 @@ def test_existence_per_chain_and_a_split_between_chains():
     d = facet_diagnostics(_stats_with_matches([half, [True] * 9 + [False]]))
     assert d["existence"] == {"chain_0": 0.5, "chain_1": 0.9} and not existence_split(d)
     assert not existence_split(facet_diagnostics(_stats_with_matches([always])))
+
+
+def test_reaches_ceiling_probability_counts_the_capped_samples():
+    """Of 40 samples of one facet, those whose height exp(h) is at least their own
+    ceiling reach it: 15 of 40, counted by hand."""
+    from tiny_model import L, tiny_posterior
+
+    from erti.inference.assemble import facet_diagnostics
+    from erti.inference.sampler import ChainResult
+    from erti.inference.state import State
+    from erti.inference.summary import facet_statistics
+
+    post = tiny_posterior()
+    row = np.array([5.0, 0.0, math.log(2.0), 0.0])
+    F = np.zeros((L, 4, 4))
+    F[0, 0] = row
+    n = np.array([1, 0, 0], np.int64)
+    state = State(F, n, 3.0, 1.0, np.zeros(L), 0.0)
+    rng = np.random.default_rng(1)
+    chains, reached = [], 0
+    for _ in range(2):
+        ceilings = rng.uniform(2.5, 3.5, 20)
+        heights = np.where(np.arange(20) < 7 + len(chains), ceilings * 1.2, ceilings * 0.8)
+        reached += int(np.sum(heights >= ceilings))
+        samples = [(np.array([0]), np.array([[5.0, 0.0, math.log(h), 0.0]])) for h in heights]
+        chains.append(
+            ChainResult(
+                final=state,
+                map_state=state,
+                map_log_posterior=0.0,
+                trace_log_posterior=np.zeros(20),
+                trace_num_facets=np.ones(20, np.int64),
+                trace_ceiling=np.column_stack([ceilings, np.ones(20)]),
+                samples=samples,
+            )
+        )
+    (stats,) = facet_statistics(state, post, chains, match_radius_m=0.2)
+    assert reached == 15
+    assert stats.reaches_ceiling == pytest.approx(15 / 40)
+    assert facet_diagnostics(stats)["reaches_ceiling_probability"] == pytest.approx(15 / 40)
+    assert _facet(facet_diagnostics(stats)).reaches_ceiling_probability == pytest.approx(15 / 40)
+    assert math.isnan(_facet({}).reaches_ceiling_probability)

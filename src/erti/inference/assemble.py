@@ -89,7 +89,7 @@ def _number(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float | None]]:
+def facet_diagnostics(f: FacetStatistics) -> dict:
     """R-hat and ESS of a facet's distance and height over its matched samples, and its
     existence probability in each chain.
 
@@ -98,8 +98,10 @@ def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float | None]]:
     few draws. ``None`` where not computable (fewer than 4 draws, one chain).
     ``existence``: ``{"chain_0": p0, ...}``, the fraction of each chain's records with a
     matched facet (their record-weighted mean is the facet's existence probability).
+    ``reaches_ceiling_probability``: the fraction of the matched samples in which the
+    facet reaches the ceiling (:attr:`FacetStatistics.reaches_ceiling`).
     """
-    out: dict[str, dict[str, float | None]] = {"rhat": {}, "ess_bulk": {}, "ess_tail": {}}
+    out: dict = {"rhat": {}, "ess_bulk": {}, "ess_tail": {}}
     for col, key in ((0, "distance_m"), (1, "height_m")):
         draws = [m[~np.isnan(m[:, col]), col] for m in f.matched]
         d = summarise_draws(draws)
@@ -109,6 +111,7 @@ def facet_diagnostics(f: FacetStatistics) -> dict[str, dict[str, float | None]]:
         f"chain_{c}": float(np.mean(~np.isnan(m[:, 0]))) if m.shape[0] else None
         for c, m in enumerate(f.matched)
     }
+    out["reaches_ceiling_probability"] = _number(f.reaches_ceiling)
     return out
 
 

@@ -57,6 +57,10 @@ class FacetStatistics(NamedTuple):
     matched : tuple of ndarray
         Per chain, the matched facets' physical rows at each record (NaN where a record
         has none), shape (num_records, 4): the per-facet traces for R-hat and ESS.
+    reaches_ceiling : float
+        Fraction of the matched samples whose facet reaches that sample's ceiling (its
+        height ``exp(h)`` at least the ceiling height, where the model caps it); NaN
+        without matched samples.
     """
 
     wedge: int
@@ -66,6 +70,7 @@ class FacetStatistics(NamedTuple):
     existence: float
     sign_fraction: float
     matched: tuple = ()
+    reaches_ceiling: float = math.nan
 
 
 def physical_rows(rows: np.ndarray, post: Posterior, ceiling_height_m) -> np.ndarray:
@@ -168,8 +173,10 @@ def facet_statistics(
             nearest = order[first]
             nearest = nearest[dist[nearest] <= radius_cells]
             matched = tuple(np.full((len(ch.samples), 4), np.nan) for ch in chains)
+            reach = math.nan
             if nearest.size:
                 m = physical_rows(r_k[nearest], post, ceil_h[s_k[nearest]])
+                reach = float(np.mean(np.exp(r_k[nearest, 2]) >= ceil_h[s_k[nearest]]))
                 sign = float(np.mean(m[:, 3] > 0))
                 m[:, 3] = np.abs(m[:, 3])  # the sign is decided below, from the MAP
                 mean, std = m.mean(axis=0), m.std(axis=0)
@@ -189,6 +196,7 @@ def facet_statistics(
                     existence=nearest.size / max(num_samples, 1),
                     sign_fraction=sign,
                     matched=matched,
+                    reaches_ceiling=reach,
                 )
             )
     return _harmonise_signs(out, post)

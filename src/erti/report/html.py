@@ -106,7 +106,7 @@ def _facet_table(result: Reconstruction) -> str:
         "<tr><th>#</th><th>wedge</th><th>range (m)</th><th>&plusmn;</th><th>height (m)</th>"
         "<th>&plusmn;</th><th>albedo</th><th>&plusmn;</th><th>orientation (deg)</th>"
         "<th>&plusmn;</th><th>existence p</th><th>p0 (x, y) m</th><th>p1 (x, y) m</th>"
-        "<th>ESS (range)</th><th>p per chain</th><th>note</th></tr>"
+        "<th>ESS (range)</th><th>p per chain</th><th>p reaches ceiling</th><th>note</th></tr>"
     )
     rows = []
     for n, f in enumerate(result.facets):
@@ -114,6 +114,8 @@ def _facet_table(result: Reconstruction) -> str:
         ess_cell = "&ndash;" if ess is None or ess != ess else f"{ess:.0f}"
         by_chain = [v for v in (f.diagnostics.get("existence") or {}).values() if v is not None]
         chains_cell = " / ".join(f"{v:.2f}" for v in by_chain) or "&ndash;"
+        reach = f.reaches_ceiling_probability
+        reach_cell = "&ndash;" if reach != reach else f"{reach:.2f}"
         flags = [
             *(["one chain only"] if f.existence_split else []),
             *(["seen only by its shadow"] if f.shadow_only else []),
@@ -127,7 +129,8 @@ def _facet_table(result: Reconstruction) -> str:
             f"<td>{math.degrees(s.get('orientation_rad', 0.0)):.1f}</td>"
             f"<td>{f.existence_probability:.2f}</td>"
             f"<td>({f.p0[0]:.2f}, {f.p0[1]:.2f})</td><td>({f.p1[0]:.2f}, {f.p1[1]:.2f})</td>"
-            f"<td>{ess_cell}</td><td>{chains_cell}</td><td>{_e(', '.join(flags))}</td></tr>"
+            f"<td>{ess_cell}</td><td>{chains_cell}</td><td>{reach_cell}</td>"
+            f"<td>{_e(', '.join(flags))}</td></tr>"
         )
     return f'<div class="scroll"><table id="facet-table">{head}{"".join(rows)}</table></div>'
 
