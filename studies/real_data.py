@@ -1111,11 +1111,13 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
             "room's walls surely reach the ceiling). The posterior probability that a "
             "wedge's farthest facet reaches the ceiling (`reaches_ceiling_probability` "
             f"of each facet) is at least 0.5 in {int(np.sum(reach >= 0.5))} of "
-            f"{reach.size} wedges (median {np.median(reach):.2f}): the model, not only "
-            "the point estimate, prefers walls that stop 0.4-2 m below the ceiling, so "
-            "the data hold less light than a full-height wall and the ceiling near it "
-            "would return at the ranges of the wall's top (3.4-4.3 m, the ceiling "
-            "plateau's ranges). The authors' code has "
+            f"{reach.size} wedges (median {np.median(reach):.2f}): the posterior, not "
+            "only the point estimate, puts these walls below the ceiling. The data decide "
+            "a wall's top only weakly (the top of a wall and the ceiling near it return "
+            "light at nearly the same time), and the height prior (log-normal, median "
+            "1 m, for the first facet of a run; `log_height_mean`, `log_height_std`) "
+            "then pulls each run of wall facets down; a prior that knows rooms' walls "
+            "usually reach their ceiling is not built. The authors' code has "
             f"{capped} of its {len(ref.facets)} facets exactly at its ceiling height."
         )
     missed = []

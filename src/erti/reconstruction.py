@@ -156,8 +156,8 @@ class FacetEstimate:
     def reaches_ceiling_probability(self) -> float:
         """Posterior probability that the facet reaches the ceiling: the fraction of its
         matched samples whose height is at least that sample's ceiling height
-        (``diagnostics["reaches_ceiling_probability"]``; NaN without it)."""
-        p = self.diagnostics.get("reaches_ceiling_probability")
+        (``diagnostics["reaches_ceiling"]["probability"]``; NaN without it)."""
+        p = (self.diagnostics.get("reaches_ceiling") or {}).get("probability")
         return float(p) if p is not None else math.nan
 
 

@@ -151,6 +151,16 @@ def test_reaches_ceiling_probability_counts_the_capped_samples():
     (stats,) = facet_statistics(state, post, chains, match_radius_m=0.2)
     assert reached == 15
     assert stats.reaches_ceiling == pytest.approx(15 / 40)
-    assert facet_diagnostics(stats)["reaches_ceiling_probability"] == pytest.approx(15 / 40)
+    assert facet_diagnostics(stats)["reaches_ceiling"]["probability"] == pytest.approx(15 / 40)
     assert _facet(facet_diagnostics(stats)).reaches_ceiling_probability == pytest.approx(15 / 40)
     assert math.isnan(_facet({}).reaches_ceiling_probability)
+    # and it survives the result's JSON (whose facet diagnostics are {statistic: {name: x}})
+    import json
+
+    from erti.reconstruction import Reconstruction, WedgeInfo
+
+    r = Reconstruction(
+        "x.mat", (WedgeInfo(0, 3.0, 3.1),), None, (_facet(facet_diagnostics(stats)),), 0.0
+    )
+    back = Reconstruction.from_dict(json.loads(json.dumps(r.to_dict())))
+    assert back.facets[0].reaches_ceiling_probability == pytest.approx(15 / 40)

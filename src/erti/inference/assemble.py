@@ -98,8 +98,8 @@ def facet_diagnostics(f: FacetStatistics) -> dict:
     few draws. ``None`` where not computable (fewer than 4 draws, one chain).
     ``existence``: ``{"chain_0": p0, ...}``, the fraction of each chain's records with a
     matched facet (their record-weighted mean is the facet's existence probability).
-    ``reaches_ceiling_probability``: the fraction of the matched samples in which the
-    facet reaches the ceiling (:attr:`FacetStatistics.reaches_ceiling`).
+    ``reaches_ceiling``: ``{"probability": p}``, the fraction of the matched samples in
+    which the facet reaches the ceiling (:attr:`FacetStatistics.reaches_ceiling`).
     """
     out: dict = {"rhat": {}, "ess_bulk": {}, "ess_tail": {}}
     for col, key in ((0, "distance_m"), (1, "height_m")):
@@ -111,7 +111,7 @@ def facet_diagnostics(f: FacetStatistics) -> dict:
         f"chain_{c}": float(np.mean(~np.isnan(m[:, 0]))) if m.shape[0] else None
         for c, m in enumerate(f.matched)
     }
-    out["reaches_ceiling_probability"] = _number(f.reaches_ceiling)
+    out["reaches_ceiling"] = {"probability": _number(f.reaches_ceiling)}
     return out
 
 
