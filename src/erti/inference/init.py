@@ -28,9 +28,11 @@ from erti.errors import ErtiError
 from erti.forward import gaussian_irf, model_into, wedge_transient, work_size
 from erti.inference.nuisance import (
     NuisanceBasis,
+    box_steps,
     build_nuisance,
     gate_efficiency,
     marginal_terms,
+    variances,
 )
 from erti.inference.posterior import LevelData
 from erti.inference.settings import ReconstructionSettings
@@ -176,32 +178,28 @@ def _fit_ceiling(
 
 
 #: Box width (m) of the step statistic that proposes ceiling heights, and how many steps.
-ONSET_BOX_M = 0.05
+CEILING_ONSET_BOX_M = 0.05
 NUM_ONSET_CANDIDATES = 3
 
 
 def _onset_candidates(y, inv_var, centres_m, gate_idx, z_lo, z_hi) -> list[float]:
     """Ranges (m) of the sharpest rises of the wedges' summed difference in ``[z_lo, z_hi]``.
 
-    The statistic at bin ``t`` is the difference of the summed difference's means over
-    the boxes of ``ONSET_BOX_M`` after and before ``t``, divided by its noise; the
+    The statistic at bin ``t`` is :func:`erti.inference.nuisance.box_steps` of the summed
+    difference over boxes of ``CEILING_ONSET_BOX_M``, divided by its noise; the
     ``NUM_ONSET_CANDIDATES`` largest local maxima are returned.
     """
     lo_i, hi_i = gate_idx[0], gate_idx[-1] + 1
     total = y[:, lo_i:hi_i].sum(axis=0)
-    var = np.where(inv_var > 0, 1.0 / np.where(inv_var > 0, inv_var, 1.0), 0.0)
-    total_var = var[:, lo_i:hi_i].sum(axis=0)
+    total_var = variances(inv_var)[:, lo_i:hi_i].sum(axis=0)
     r = centres_m[lo_i:hi_i]
-    n = max(int(round(ONSET_BOX_M / max(float(np.median(np.diff(r))), 1e-9))), 1)
-    if r.size < 2 * n + 1:
+    n = max(int(round(CEILING_ONSET_BOX_M / max(float(np.median(np.diff(r))), 1e-9))), 1)
+    if r.size < 2 * n + 3:
         return []
-    c = np.concatenate([[0.0], np.cumsum(total)])
     cv = np.concatenate([[0.0], np.cumsum(total_var)])
-    t = np.arange(n, r.size - n)
-    after = (c[t + n] - c[t]) / n
-    before = (c[t] - c[t - n]) / n
-    sd = np.sqrt((cv[t + n] - cv[t - n]) / n**2)
-    stat = np.where(sd > 0, (after - before) / np.where(sd > 0, sd, 1.0), 0.0)
+    t = np.arange(n, r.size - n + 1)
+    sd = np.sqrt(cv[t + n] - cv[t - n]) / n  # of the difference of the two box means
+    stat = np.where(sd > 0, box_steps(total, n) / np.where(sd > 0, sd, 1.0), 0.0)
     peak = (
         np.flatnonzero((stat[1:-1] >= stat[:-2]) & (stat[1:-1] > stat[2:]) & (stat[1:-1] > 0)) + 1
     )

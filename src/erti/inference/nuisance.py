@@ -32,8 +32,10 @@ __all__ = [
     "LATE_EXPONENT_BOUNDS",
     "PRE_HIDDEN_WINDOW_M",
     "NuisanceBasis",
+    "box_steps",
     "build_nuisance",
     "marginal_terms",
+    "variances",
 ]
 
 _HALF_C = 0.5 * SPEED_OF_LIGHT_M_PER_S
@@ -95,6 +97,19 @@ class NuisanceBasis(NamedTuple):
     notes: tuple
 
 
+def variances(inv_var: np.ndarray) -> np.ndarray:
+    """``1 / inv_var`` where ``inv_var > 0``, else 0 (bins outside the gate)."""
+    return np.where(inv_var > 0, 1.0 / np.where(inv_var > 0, inv_var, 1.0), 0.0)
+
+
+def box_steps(x: np.ndarray, n: int) -> np.ndarray:
+    """Step statistic of ``x`` (T,): its mean over the ``n`` bins from ``t`` minus its mean
+    over the ``n`` bins before ``t``, for ``t = n .. T - n``; ndarray (T - 2n + 1,)."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    t = np.arange(n, x.size - n + 1)
+    return (c[t + n] - 2.0 * c[t] + c[t - n]) / n
+
+
 def _robust_std(x: np.ndarray) -> float:
     """1.4826 x the median absolute deviation about the median (0 for < 2 values)."""
     x = np.asarray(x, dtype=float)
@@ -144,7 +159,7 @@ def _pedestal(y, inv_var, gate, centres_m, counts):
         return None, "pedestal: the gate holds no bins in the pre-hidden window"
     ybar = y[:, gate].mean(axis=1)  # (L,) mean difference over the gate
     early = y[:, window].mean(axis=1)  # (L,) mean difference before hidden light
-    var_t = np.where(inv_var > 0, 1.0 / np.where(inv_var > 0, inv_var, 1.0), 0.0)
+    var_t = variances(inv_var)
     # a flat level is the same in the window's first and last thirds; hidden light
     # there (a surface nearer than the window's end) rises or falls across it
     idx = np.flatnonzero(window)
@@ -153,6 +168,8 @@ def _pedestal(y, inv_var, gate, centres_m, counts):
     step = y[:, last].mean(axis=1) - y[:, first].mean(axis=1)
     step_sd = np.sqrt(var_t[:, first].sum(axis=1) + var_t[:, last].sum(axis=1)) / third
     flat = np.abs(step) <= FLATNESS_SIGMAS * step_sd
+    if not (ybar > 0).any():
+        return None, "pedestal: the wedges hold no net signal"
     signal = (ybar > 0) & flat
     if not signal.any():
         return None, (
@@ -223,14 +240,11 @@ def _late_light(y, inv_var, gate, centres_m, fixed, irf):
     # residue of the visible-side shift (e.g. at 3.04 m in the 2020 rooms)
     step_m = float(centres_m[1] - centres_m[0])
     n = max(2, int(round(ONSET_BOX_M / step_m)))
-    csum = np.concatenate([[0.0], np.cumsum(zs)])
     idx = np.flatnonzero(search)
     idx = idx[(idx >= n) & (idx + n <= T)]
     if idx.size == 0:
         return None, "late light: the gate does not cover the ceiling onset"
-    after = (csum[idx + n] - csum[idx]) / n
-    before = (csum[idx] - csum[idx - n]) / n
-    i_on = int(idx[np.argmax(after - before)])
+    i_on = int(idx[np.argmax(box_steps(zs, n)[idx - n])])
     r_on = float(centres_m[i_on])
     # exponent from the tail: log-log slope of the summed difference beyond the plateau
     gate_hi = float(centres_m[gate][-1])
