@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from erti.calibration import random_room
+from erti.calibration import random_room, room_seeds
 from erti.calibration.rooms import facetize, wedge_edges_rad
 from erti.forward import wedge_transient
 from erti.irf import gaussian_irf
@@ -83,8 +83,7 @@ def self_check(rng: np.random.Generator) -> None:
 
 def room_ratio(room: int, acq: Acquisition) -> tuple[float, float, float]:
     """(ceiling height, D.3, approx/exact sd) of room ``room`` of studies/sbc.py --seed 0."""
-    room_seed = int(np.random.SeedSequence([0, room]).spawn(4)[0].generate_state(1)[0])
-    scene = random_room(room_seed)
+    scene = random_room(room_seeds(0, room).room)
     edges = wedge_edges_rad(acq.num_spots, acq.spot_span_rad)
     facets = facetize(scene, edges)
     t0 = resolve_first_bin_s(scene, acq)

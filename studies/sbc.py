@@ -48,6 +48,7 @@ from erti.calibration import (
     overconfident,
     random_room,
     reconstruct_with_draws,
+    room_seeds,
     scene_truth,
     summarise,
 )
@@ -67,10 +68,7 @@ PRESETS = {
 
 def run_one(room: int, arm: str, control: str, seed: int, settings) -> RoomCalibration:
     """Simulate room ``room`` in ``arm``, reconstruct, and calibrate."""
-    ss = np.random.SeedSequence([seed, room])
-    room_seed, noise_seed, recon_seed, rank_seed = (
-        int(s.generate_state(1)[0]) for s in ss.spawn(4)
-    )
+    room_seed, noise_seed, recon_seed, rank_seed = room_seeds(seed, room)
     scene = random_room(room_seed)
     acq = Acquisition()
     if arm == "model":

@@ -311,3 +311,14 @@ def test_pipeline_calibration_and_negative_control():
         [bad.num_covered, bad.num_intervals - bad.num_covered],
     ]
     assert stats.fisher_exact(table, alternative="greater").pvalue < 1e-3
+
+
+def test_room_seeds_are_the_documented_streams():
+    """``room_seeds(seed, room)``: the four streams of SeedSequence([seed, room]).spawn(4),
+    distinct within a room and between rooms."""
+    from erti.calibration import room_seeds
+
+    streams = np.random.SeedSequence([3, 7]).spawn(4)
+    assert tuple(room_seeds(3, 7)) == tuple(int(s.generate_state(1)[0]) for s in streams)
+    assert len(set(room_seeds(3, 7))) == 4
+    assert room_seeds(3, 7) != room_seeds(3, 8) and room_seeds(3, 7) != room_seeds(4, 7)

@@ -9,24 +9,21 @@ inference's own model (``erti.calibration.model_measurement``, no pedestal).
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from erti.calibration import model_measurement, random_room
+from erti.calibration import model_measurement, random_room, room_seeds
 from erti.inference.init import prepare_level
 from erti.inference.settings import ReconstructionSettings
 from erti.simulate import Acquisition
 
-#: Rooms of ``studies/sbc.py --seed 0`` (room ``i`` is seeded by SeedSequence([0, i])).
+#: Rooms of ``studies/sbc.py --seed 0`` (``erti.calibration.room_seeds(0, i)``).
 ROOMS = tuple(range(16)) + (21, 24, 25, 37, 42, 43, 49)
 
 
 def _room(i: int):
-    room_seed, noise_seed, *_ = (
-        int(s.generate_state(1)[0]) for s in np.random.SeedSequence([0, i]).spawn(4)
-    )
-    scene = random_room(room_seed)
-    meas, _ = model_measurement(scene, Acquisition(), rng=noise_seed)
+    seeds = room_seeds(0, i)
+    scene = random_room(seeds.room)
+    meas, _ = model_measurement(scene, Acquisition(), rng=seeds.noise)
     return scene, meas
 
 

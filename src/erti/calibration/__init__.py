@@ -19,6 +19,7 @@ from erti.calibration.pipeline import (
     facet_truth,
     overconfident,
     reconstruct_with_draws,
+    room_seeds,
     scene_truth,
     summarise,
 )
@@ -60,6 +61,7 @@ __all__ = [
     "overconfident",
     "random_room",
     "reconstruct_with_draws",
+    "room_seeds",
     "scene_truth",
     "summarise",
     "thin_to_independent",

@@ -52,17 +52,36 @@ __all__ = [
     "LEVELS",
     "PosteriorDraws",
     "RoomCalibration",
+    "RoomSeeds",
     "StudySummary",
     "calibrate_room",
     "facet_truth",
     "overconfident",
     "reconstruct_with_draws",
+    "room_seeds",
     "scene_truth",
     "summarise",
 ]
 
 #: Nominal probabilities of the intervals whose coverage is measured.
 LEVELS = (0.68, 0.95)
+
+
+class RoomSeeds(NamedTuple):
+    """The seeds of one room of the study: its layout, its noise, its reconstruction and
+    its rank randomisation."""
+
+    room: int
+    noise: int
+    reconstruction: int
+    rank: int
+
+
+def room_seeds(seed: int, room: int) -> RoomSeeds:
+    """Seeds of room ``room`` of the study with ``seed``: the four streams of
+    ``SeedSequence([seed, room]).spawn(4)``, each as one 32-bit integer."""
+    streams = np.random.SeedSequence([seed, room]).spawn(4)
+    return RoomSeeds(*(int(s.generate_state(1)[0]) for s in streams))
 
 
 class PosteriorDraws(NamedTuple):
