@@ -15,11 +15,11 @@ facets") come from
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 
 import numpy as np
+from _cli import parse_set  # studies/_cli.py
 
 from erti.inference.run import reconstruct
 from erti.inference.settings import preset_settings
@@ -49,11 +49,7 @@ def main(argv=None) -> None:
     seeds = [int(s) for s in args.seeds.split(",")]
     variants = {} if args.only_set else dict(VARIANTS)
     if args.set:
-        changes = {}
-        for item in args.set:
-            key, _, value = item.partition("=")
-            changes[key] = json.loads(value)
-        variants[" ".join(args.set)] = changes
+        variants[" ".join(args.set)] = parse_set(args.set)
     for stem in args.files:
         meas = read_measurement(DATA / f"{stem}.mat")
         for name, changes in variants.items():

@@ -28,7 +28,6 @@ the docs (its own records file)::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import json
 import subprocess
@@ -36,7 +35,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
+from _cli import parse_set  # studies/_cli.py
 
 from erti.calibration import (
     LEVELS,
@@ -478,13 +477,7 @@ def main(argv: list[str] | None = None) -> None:
         help="revision that produced the records, for the page (default: git HEAD)",
     )
     args = ap.parse_args(argv)
-    changes = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"error: --set {item!r}: expected KEY=VALUE")
-        changes[key] = yaml.safe_load(value)
-    settings = dataclasses.replace(PRESETS[args.preset], **changes)
+    settings = PRESETS[args.preset].replace(**parse_set(args.set))
     records = load_records(args.records)
     if not args.report_only:
         # the three runs SBC needs first, room by room; the simulator's control last
