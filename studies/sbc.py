@@ -487,6 +487,13 @@ def main(argv: list[str] | None = None) -> None:
         ]
         if args.runs:
             wanted = {tuple(r.split(":", 1)) for r in args.runs.split(",")}
+            known = {(a, c) for a in ARMS for c in CONTROLS}
+            if wanted - known:
+                bad = sorted(wanted - known)[0]
+                raise SystemExit(
+                    f"error: --runs {':'.join(bad)!r}: expected ARM:CONTROL with ARM in "
+                    f"{', '.join(ARMS)} and CONTROL in {', '.join(CONTROLS)}"
+                )
             passes = [[r for r in runs if r in wanted] for runs in passes]
         with args.records.open("a", encoding="utf-8") as out:
             for runs in passes:
