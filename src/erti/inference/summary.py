@@ -176,7 +176,7 @@ def facet_statistics(
             reach = math.nan
             if nearest.size:
                 m = physical_rows(r_k[nearest], post, ceil_h[s_k[nearest]])
-                reach = float(np.mean(np.exp(r_k[nearest, 2]) >= ceil_h[s_k[nearest]]))
+                reach = float(np.mean(m[:, 1] >= ceil_h[s_k[nearest]]))  # height capped
                 sign = float(np.mean(m[:, 3] > 0))
                 m[:, 3] = np.abs(m[:, 3])  # the sign is decided below, from the MAP
                 mean, std = m.mean(axis=0), m.std(axis=0)
