@@ -5,9 +5,12 @@ distribution is compared with the exact one from enumerating all 36^3 configurat
 a 3-wedge x 10-cell grid, the marks with direct ancestral simulation of the Gaussian
 Markov chain, the ceiling with its Gamma prior. Monte Carlo errors are estimated by
 batch means. A negative control (a birth move whose ratio is off by log 1.5) must fail
-the same test. The moves are the registered kernel moves
-(:data:`erti.inference.moves.MOVES`), run by both the Python and the compiled loop
-(``tests/inference/test_sampler.py`` checks that both give the same trace).
+the same test. The prior with the visibility condition (no facet hidden entirely by
+nearer ones) is checked against rejection sampling: exact draws of the unconditioned
+prior, kept when every facet is visible; a sampler that ignored the condition must fail.
+The moves are the registered kernel moves (:data:`erti.inference.moves.MOVES`), run by
+both the Python and the compiled loop (``tests/inference/test_sampler.py`` checks that
+both give the same trace).
 """
 
 from __future__ import annotations
@@ -19,12 +22,16 @@ import pytest
 from scipy import stats
 from tiny_model import (
     CEILING_PRIOR,
+    PHI_MAX,
+    R0_M,
+    STEP_M,
     ancestral_marks,
     default_moves,
     exact_configurations,
     tiny_posterior,
 )
 
+from erti.forward import hidden_facets
 from erti.inference.moves import BirthDeath, Relocate, Turn
 from erti.inference.sampler import run_chain
 
@@ -59,8 +66,55 @@ def _reference():
     }
 
 
-def _run(moves, weights, seed=7, compiled=None):
-    post = tiny_posterior()
+def _visible_reference():
+    """Exact draws of the prior kept when no facet is hidden (rejection sampling).
+
+    The configuration from the enumeration, the marks by ancestral simulation, the
+    ceiling from its Gamma prior; a draw is kept when no facet of any wedge is hidden
+    entirely by nearer ones, with heights capped at the drawn ceiling and the tiny
+    model's half-angle (0.07 rad).
+    """
+    configs, p = exact_configurations()
+    rng = np.random.default_rng(54321)
+    kept_n, kept_cells, kept_ceiling, kept_marks = [], [], [], []
+    draws = rng.choice(len(configs), size=60_000, p=p)
+    heights = rng.gamma(CEILING_PRIOR[0], CEILING_PRIOR[1], size=draws.size)
+    for i, ceiling in zip(draws, heights, strict=True):
+        combo = configs[i]
+        marks = ancestral_marks(combo, rng)
+        visible = True
+        for cells, row in zip(combo, marks, strict=True):
+            if len(cells) > 1:
+                m = np.array(row)
+                phys = np.column_stack(
+                    [
+                        R0_M + STEP_M * np.array(cells, float),
+                        np.minimum(np.exp(m[:, 1]), ceiling),
+                        np.exp(m[:, 0]),
+                        PHI_MAX * np.tanh(m[:, 2]),
+                    ]
+                )
+                if hidden_facets(phys, 0.07).any():
+                    visible = False
+                    break
+        if visible:
+            kept_n.append(sum(len(c) for c in combo))
+            kept_cells.append(sum(sum(c) for c in combo))
+            kept_ceiling.append(ceiling)
+            kept_marks.extend(m for row in marks for m in row)
+    kept_n = np.array(kept_n)
+    return {
+        "kept": len(kept_n) / draws.size,
+        "mean_n": float(kept_n.mean()),
+        "mean_cell_sum": float(np.mean(kept_cells)),
+        "p_n": np.bincount(kept_n) / len(kept_n),
+        "ceiling": np.array(kept_ceiling),
+        "marks": np.array(kept_marks),
+    }
+
+
+def _run(moves, weights, seed=7, compiled=None, post=None):
+    post = tiny_posterior() if post is None else post
     state = post.empty_state(3.0, 2.0)
     return run_chain(
         post,
@@ -206,3 +260,67 @@ def test_negative_control_wrong_ratio_fails(reference):
     res = _run(moves, weights)  # a Move subclass the compiled loop does not know: Python loop
     z = _z_scores(res, reference)
     assert z["num_facets"] > Z_LIMIT, z
+
+
+@pytest.fixture(scope="module")
+def visible_reference():
+    return _visible_reference()
+
+
+def _visible_z_scores(res, ref) -> dict[str, float]:
+    pooled = np.concatenate([rows for _, rows in res.samples])
+    z = {
+        "num_facets": _batch_z(res.trace_num_facets, ref["mean_n"]),
+        "cell_sum": _batch_z(
+            np.array([rows[:, 0].sum() for _, rows in res.samples]), ref["mean_cell_sum"]
+        ),
+        "ceiling_height": _batch_z(res.trace_ceiling[:, 0], ref["ceiling"].mean()),
+    }
+    for c, name in enumerate(("log_albedo", "log_height", "orientation"), start=1):
+        z[f"{name}_mean"] = _batch_z(pooled[:, c], ref["marks"][:, c - 1].mean())
+    return z
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("compiled", [False, True], ids=["python-loop", "compiled-loop"])
+def test_sampler_recovers_the_prior_with_the_visibility_condition(visible_reference, compiled):
+    ref = visible_reference
+    assert 0.2 < ref["kept"] < 0.9  # the condition binds in the tiny model
+    post = tiny_posterior(visible_only=True)
+    moves, weights = default_moves(post)
+    res = _run(moves, weights, compiled=compiled, post=post)
+    # no recorded sample holds a hidden facet
+    for (idx, rows), ceiling in zip(res.samples[::25], res.trace_ceiling[::25, 0], strict=True):
+        for k in np.unique(idx):
+            r = rows[idx == k]
+            phys = np.column_stack(
+                [
+                    R0_M + STEP_M * r[:, 0],
+                    np.minimum(np.exp(r[:, 2]), ceiling),
+                    np.exp(r[:, 1]),
+                    PHI_MAX * np.tanh(r[:, 3]),
+                ]
+            )
+            assert not hidden_facets(phys, 0.07).any()
+    z = _visible_z_scores(res, ref)
+    bad = {k: round(v, 2) for k, v in z.items() if v > Z_LIMIT}
+    assert not bad, f"restricted prior not recovered: {bad} (all z: {z})"
+    n = res.trace_num_facets[::10]
+    p = ref["p_n"]
+    observed = np.bincount(n, minlength=len(p))[: len(p)]
+    keep = p * len(n) > 5
+    chi2 = stats.chisquare(observed[keep], p[keep] / p[keep].sum() * observed[keep].sum())
+    assert chi2.pvalue > 1e-4, (observed, p * len(n))
+    ks = stats.ks_2samp(res.trace_ceiling[::10, 0], ref["ceiling"])
+    assert ks.pvalue > 1e-4, ks
+
+
+@pytest.mark.slow
+def test_negative_control_the_unconditioned_sampler_fails_the_visibility_reference(
+    visible_reference,
+):
+    post = tiny_posterior()  # the condition off: samples the unconditioned prior
+    moves, weights = default_moves(post)
+    res = _run(moves, weights, compiled=True, post=post)
+    z = _visible_z_scores(res, visible_reference)
+    assert max(z.values()) > Z_LIMIT, z

@@ -37,7 +37,8 @@ R0_M, STEP_M = 1.0, 0.1
 LOG_CANDIDATES = np.log(np.tile(np.arange(1.0, G + 1.0), (L, 1)) / (G * (G + 1) / 2))
 
 
-def tiny_posterior() -> Posterior:
+def tiny_posterior(*, visible_only: bool = False) -> Posterior:
+    """The tiny model without a likelihood (``visible_only``: the visibility condition)."""
     prior = PriorParams(
         LOG_BETA,
         ETA_PER_CELL,
@@ -52,6 +53,7 @@ def tiny_posterior() -> Posterior:
         G,
         R0_M,
         STEP_M,
+        visible_only,
     )
     T = 8
     z = np.zeros((L, T))

@@ -320,7 +320,9 @@ def calibrate_room(
         nearest_ess=ess,
         nearest_covered=covered,
         nearest_reported_covered=reported,
-        max_rhat=float(max(rhat.values())) if rhat else math.nan,
+        max_rhat=max(
+            (float(v) for v in rhat.values() if v is not None and v == v), default=math.nan
+        ),
         runtime_s=float(result.runtime_s),
     )
 

@@ -460,6 +460,88 @@ def _facets_into(out, n_facets, g, r0_m, dr_m, work):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _facet_hidden(facets, n_facets, g, j):
+    """Whether facet ``j`` is hidden entirely by the nearer ones (M6); see
+    :func:`hidden_facets_into`."""
+    u_j = facets[j, 0]
+    eta = facets[j, 1]
+    phi = facets[j, 3]
+    excess = abs(phi) - g
+    v = u_j * math.cos(excess) if excess > 0.0 else u_j  # foot distance, (M1)
+    for side in (1.0, -1.0):
+        x_far = side * v * math.tan(side * g - phi)
+        x_near = side * v * math.tan(-side * g - phi)
+        lo = x_near if x_near > 0.0 else 0.0
+        hi = x_far
+        for i in range(n_facets):
+            u_i = facets[i, 0]
+            if not (u_i < u_j or (u_i == u_j and i < j)):
+                continue
+            phi_i = facets[i, 3]
+            excess_i = abs(phi_i) - g
+            v_i = u_i * math.cos(excess_i) if excess_i > 0.0 else u_i
+            slope = facets[i, 1] / v_i
+            a = slope * v * math.cos(phi - phi_i)
+            b = side * slope * math.sin(phi_i - phi)
+            if b > 0.0:
+                hi = min(hi, (eta - a) / b)
+            elif b < 0.0:
+                lo = max(lo, (eta - a) / b)
+            elif a >= eta:
+                hi = lo
+            if hi <= lo:
+                break
+        if hi > lo:
+            return False
+    return True
+
+
+@numba.njit(cache=True, error_model="numpy")
+def any_facet_hidden(facets, n_facets, g):
+    """Whether any facet is hidden entirely by nearer ones; see :func:`hidden_facets_into`."""
+    for j in range(n_facets):
+        if _facet_hidden(facets, n_facets, g, j):
+            return True
+    return False
+
+
+@numba.njit(cache=True, error_model="numpy")
+def hidden_facets_into(flags, facets, n_facets, g):
+    """Which facets the nearer ones hide entirely (M6): the model gives them no light.
+
+    Facet ``j`` (foot distance ``v_j``, height ``eta_j``, rotation ``phi_j``) is hidden
+    when on each of its two half strips (M1) every point lies in the shadow of some
+    nearer facet ``i`` (smaller distance ``u``; ties by row order, as the kernels sort):
+    ``z < a_i + b_i x'`` with ``a_i, b_i`` of (M6). The visible part of a half strip
+    ``x' in (x_lo, x_far)`` is the intersection of the half-lines ``a_i + b_i x' <
+    eta_j``, an interval; the facet is hidden when both intervals are empty. (A facet
+    so hidden adds exactly zero to :func:`transient_into`; used by the prior's
+    visibility condition, docs/inference.md section 3.)
+
+    Parameters
+    ----------
+    flags : int64 array of shape (>= n_facets,)
+        Set to 1 for hidden facets, 0 otherwise (input row order).
+    facets : float64 array of shape (>= n_facets, 4)
+        Rows ``[distance_m, height_m, albedo, orientation_rad]``.
+    n_facets : int
+    g : float
+        The model's half-angle (rad).
+
+    Returns
+    -------
+    int
+        The number of hidden facets.
+    """
+    count = 0
+    for j in range(n_facets):
+        hidden = _facet_hidden(facets, n_facets, g, j)
+        flags[j] = 1 if hidden else 0
+        count += 1 if hidden else 0
+    return count
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _ceiling_visible_measure(rho, g, n_facets, work):
     """Visible azimuthal measure of the ceiling circle of radius ``rho`` in the wedge (M8).
 

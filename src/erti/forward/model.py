@@ -22,6 +22,7 @@ __all__ = [
     "ceiling_transient",
     "facet_light",
     "facet_transient",
+    "hidden_facets",
     "kernel_inputs",
     "wedge_transient",
 ]
@@ -290,3 +291,22 @@ def facet_light(
     own = float(delta[i]) if delta[i] > 0 else 0.0
     shadow = float(-delta[j]) if delta[j] < 0 else 0.0
     return FacetLight(own, shadow, i if own > 0 else -1, j if shadow > 0 else -1)
+
+
+def hidden_facets(facets, half_angle_rad: float, *, width_factor: float = 1.0) -> np.ndarray:
+    """Which facets of a wedge the nearer ones hide entirely (docs/model.md, M6).
+
+    A hidden facet returns no light in the model (:func:`facet_light` gives it
+    ``own == 0``); the prior's visibility condition (docs/inference.md, section 3)
+    excludes configurations that hold one. Arguments as :func:`wedge_transient`.
+
+    Returns
+    -------
+    ndarray of shape (n,), bool
+        ``True`` where the facet (in the order of ``facets``) is hidden.
+    """
+    k = kernel_inputs(facets, None, half_angle_rad, width_factor=width_factor)
+    flags = np.zeros(k.n_facets, np.int64)
+    if k.n_facets:
+        kernels.hidden_facets_into(flags, k.facets, k.n_facets, k.half_angle_rad)
+    return flags.astype(bool)

@@ -30,7 +30,7 @@ import numpy as np
 from numba import literal_unroll
 
 from erti.inference.moves.base import CEILING, GLOBAL, NOT_APPLICABLE, propose_kernel
-from erti.inference.posterior import wedge_loglik_compiled, wedge_unchanged
+from erti.inference.posterior import wedge_hidden, wedge_loglik_compiled, wedge_unchanged
 from erti.inference.prior import _full, _local, ceiling_log_prior
 
 __all__ = [
@@ -168,7 +168,10 @@ def track_map(F, n, loglik, scalars, map_F, map_n, map_loglik, map_scalars):
 
 
 @numba.njit(cache=True)
-def _loglik(rows, nk, k, ceil_h, ceil_a, d, phi_max, use_lik, w):
+def _loglik(rows, nk, k, ceil_h, ceil_a, d, phi_max, visible_only, use_lik, w):
+    """Wedge ``k``'s log-likelihood, ``-inf`` where the visibility condition fails."""
+    if visible_only and wedge_hidden(d, k, rows, nk, ceil_h, phi_max, w.phys):
+        return -np.inf
     if not use_lik:
         return 0.0
     return wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, w.phys, w.model, w.work)
@@ -253,7 +256,9 @@ def _run_segment(
             )
             if dp > -np.inf:
                 for kk in range(L):
-                    w.ll_all[kk] = _loglik(F[kk], n[kk], kk, h, a, d, phi_max, use_lik, w)
+                    w.ll_all[kk] = _loglik(
+                        F[kk], n[kk], kk, h, a, d, phi_max, p.visible_only, use_lik, w
+                    )
                 if accept_ceiling(loglik, scalars, h, a, dp, w.ll_all, lr, beta, rng):
                     accept[j, kind, 0] += 1
         elif k == GLOBAL:
@@ -271,7 +276,9 @@ def _run_segment(
                     if same_ceiling and wedge_unchanged(F, n, newF, newn, kk):
                         w.ll_all[kk] = loglik[kk]  # the same facets and ceiling: cached
                     else:
-                        w.ll_all[kk] = _loglik(newF[kk], newn[kk], kk, h, a, d, phi_max, use_lik, w)
+                        w.ll_all[kk] = _loglik(
+                            newF[kk], newn[kk], kk, h, a, d, phi_max, p.visible_only, use_lik, w
+                        )
                 if accept_global(
                     F,
                     n,
@@ -295,7 +302,9 @@ def _run_segment(
                 new = _local(F, n, out, m, k, p, w.lo, w.hi, w.buf)
                 if new > -np.inf:
                     old = _local(F, n, F[k], n[k], k, p, w.lo, w.hi, w.buf)
-                    ll = _loglik(out, m, k, scalars[0], scalars[1], d, phi_max, use_lik, w)
+                    ll = _loglik(
+                        out, m, k, scalars[0], scalars[1], d, phi_max, p.visible_only, use_lik, w
+                    )
                     if accept_wedge(F, n, loglik, scalars, k, out, m, new - old, ll, lr, beta, rng):
                         accept[j, kind, 0] += 1
         if track:

@@ -175,6 +175,7 @@ def build_posterior(data: LevelData, s: ReconstructionSettings) -> Posterior:
         num_cells=data.num_cells,
         min_range_m=data.min_range_m,
         range_step_m=data.range_step_m,
+        visible_only=s.visible_facets_only,
     )
     capacity = min(data.num_cells // hc + 1, 32)
     return Posterior(

@@ -25,7 +25,7 @@ import numba
 import numpy as np
 from scipy import special
 
-from erti.forward import model_into, model_loglik, work_size
+from erti.forward import any_facet_hidden, hidden_facets_into, model_into, model_loglik, work_size
 from erti.inference.prior import (
     CeilingPrior,
     PriorParams,
@@ -34,7 +34,7 @@ from erti.inference.prior import (
     full_log_prior,
 )
 from erti.inference.state import State
-from erti.inference.transforms import RangeGrid
+from erti.inference.transforms import RangeGrid, physical_rows
 from erti.inference.transforms import to_physical as to_physical  # also importable from here
 
 __all__ = ["FitStatistics", "LevelData", "Posterior"]
@@ -149,6 +149,20 @@ def wedge_unchanged(F, n, newF, newn, k):
             if newF[k, i, c] != F[k, i, c]:
                 return False
     return True
+
+
+@numba.njit(cache=True)
+def wedge_hidden(d, k, rows, nk, ceil_h, phi_max, phys):
+    """Whether a facet of wedge ``k`` (transformed ``rows``) is hidden by nearer ones.
+
+    The prior's visibility condition (docs/inference.md, section 3) on the facets as the
+    forward model sees them: heights capped at ``ceil_h``, the model's half-angle
+    (:func:`erti.forward.kernels.any_facet_hidden`). ``phys`` is scratch.
+    """
+    if nk < 2:
+        return False
+    to_physical(rows, nk, ceil_h, d.min_range_m, d.range_step_m, phi_max, phys)
+    return any_facet_hidden(phys, nk, d.model_half_angle_rad[k])
 
 
 @numba.njit(cache=True)
@@ -470,11 +484,25 @@ class Posterior:
     def wedge_loglik(
         self, k: int, rows: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
     ) -> float:
-        """Log-likelihood of wedge ``k``'s data given its facet rows (m, 4) and the ceiling."""
+        """Log-likelihood of wedge ``k``'s data given its facet rows (m, 4) and the ceiling.
+
+        ``-inf`` where the prior's visibility condition fails (a facet hidden entirely by
+        nearer ones, :func:`wedge_hidden`), with or without ``use_likelihood``.
+        """
+        rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
+        if self.prior.visible_only and wedge_hidden(
+            self.data,
+            k,
+            rows,
+            rows.shape[0],
+            ceiling_height_m,
+            self.prior.orientation_max_rad,
+            self._phys,
+        ):
+            return -math.inf
         if not self.use_likelihood:
             return 0.0
         if self.likelihood == "gaussian":
-            rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
             return float(
                 wedge_loglik_compiled(
                     self.data,
@@ -706,9 +734,16 @@ class Posterior:
     def make_state(
         self, F: np.ndarray, n: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
     ) -> State:
-        """A state with all cached terms computed from scratch."""
+        """A state with all cached terms computed from scratch.
+
+        Under the prior's visibility condition (``prior.visible_only``) the facets it
+        forbids are dropped first (:meth:`drop_hidden`), so that the state lies in the
+        prior's support.
+        """
         F = np.array(F, dtype=float)
         n = np.array(n, dtype=np.int64)
+        if self.prior.visible_only:
+            self.drop_hidden(F, n, ceiling_height_m)
         ll = np.array(
             [
                 self.wedge_loglik(k, F[k, : n[k]], ceiling_height_m, ceiling_albedo)
@@ -723,6 +758,29 @@ class Posterior:
             loglik=ll,
             log_prior=full_log_prior(F, n, self.prior),
         )
+
+    def drop_hidden(self, F: np.ndarray, n: np.ndarray, ceiling_height_m: float) -> int:
+        """Remove, in place, the facets hidden entirely by nearer ones of their wedge.
+
+        The farthest hidden facet of a wedge goes first, then the test is repeated (a
+        hidden facet may hide others). ``F`` (L, K, 4) transformed rows, ``n`` (L,)
+        counts; heights capped at ``ceiling_height_m``. Returns the number removed.
+        """
+        removed = 0
+        grid = self.grid
+        for k in range(self.data.num_wedges):
+            while n[k] > 1:
+                phys = physical_rows(F[k, : n[k]], grid, ceiling_height_m)
+                flags = np.zeros(n[k], np.int64)
+                if not hidden_facets_into(flags, phys, n[k], self.data.model_half_angle_rad[k]):
+                    break
+                hidden = np.flatnonzero(flags)
+                j = int(hidden[np.argmax(phys[hidden, 0])])
+                F[k, j : n[k] - 1] = F[k, j + 1 : n[k]].copy()
+                F[k, n[k] - 1] = 0.0
+                n[k] -= 1
+                removed += 1
+        return removed
 
     def empty_state(self, ceiling_height_m: float, ceiling_albedo: float) -> State:
         """A state with no facets."""

@@ -10,6 +10,7 @@ The log prior of a configuration ``x`` (docs/inference.md, section 3, Prior) is
     log p(x) = n(x) log(beta)                                    Poisson reference
                - eta * A(x) / |B|                                area interaction
                + log 1[no two facets of a wedge closer than the hard core]
+               + log 1[no facet hidden entirely by nearer ones]  (if visible_only)
                + sum_i log g(m_i | parents(i))                    marks
 
 * ``A(x)`` is the number of grid cells covered by the union of the facets' boxes,
@@ -88,6 +89,11 @@ class PriorParams(NamedTuple):
     min_range_m, range_step_m : float
         The range grid (cell ``t`` at ``min_range_m + t * range_step_m``), for the
         orientation implied by neighbouring facets' ranges.
+    visible_only : bool
+        The visibility condition: no facet hidden entirely by nearer ones of its wedge
+        (docs/inference.md, section 3). It needs the facets' physical geometry (heights
+        capped by the ceiling, the model's half-angle), so it is evaluated with each
+        wedge's likelihood (:func:`erti.inference.posterior.wedge_hidden`), not here.
     """
 
     log_beta: float
@@ -103,6 +109,7 @@ class PriorParams(NamedTuple):
     num_cells: int
     min_range_m: float
     range_step_m: float
+    visible_only: bool = False
 
 
 @numba.njit(cache=True)

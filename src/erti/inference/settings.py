@@ -138,6 +138,11 @@ class ReconstructionSettings:
         the box spans +-1 wedge.
     hard_core_m : float
         Minimum range separation of two facets in one wedge (reference: 0.4 m).
+    visible_facets_only : bool
+        The prior's visibility condition: no facet may be hidden entirely by nearer
+        ones of its wedge (docs/inference.md, section 3). Such a facet returns no light,
+        so the data cannot see it and without the condition its presence follows the
+        prior alone.
     neighbour_range_m : float
         Facets in adjacent wedges within this range difference are neighbours (marks
         prior and dilate/erode).
@@ -234,6 +239,7 @@ class ReconstructionSettings:
     area_interaction: float = 2.0
     box_half_range_m: float = 0.4
     hard_core_m: float = 0.4
+    visible_facets_only: bool = True
     neighbour_range_m: float = 0.4
     log_albedo_mean: float = 0.0
     log_albedo_std: float = 1.5
@@ -361,6 +367,7 @@ class ReconstructionSettings:
             "late_light",
             "visible_shift",
             "interreflection",
+            "visible_facets_only",
         ):
             need(isinstance(getattr(self, key), bool), key, "true or false")
         for key in (
