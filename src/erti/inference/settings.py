@@ -142,7 +142,9 @@ class ReconstructionSettings:
         The prior's visibility condition: no facet may be hidden entirely by nearer
         ones of its wedge (docs/inference.md, section 3). Such a facet returns no light,
         so the data cannot see it and without the condition its presence follows the
-        prior alone.
+        prior alone. On by default: without it 4.5-6 such facets per sample came and
+        went on the 2020 files and made the chains' facet counts look alike while their
+        visible maps differed (docs/inference.md, section 8.5).
     neighbour_range_m : float
         Facets in adjacent wedges within this range difference are neighbours (marks
         prior and dilate/erode).
