@@ -35,8 +35,6 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = REPO_ROOT.parent / "shared" / "data" / "erti2020"
 QUANTITIES = ("num_facets", "ceiling_height_m", "log_posterior")
@@ -45,16 +43,6 @@ QUANTITIES = ("num_facets", "ceiling_height_m", "log_posterior")
 def _cpu_s() -> float:
     t = os.times()
     return t.user + t.system + t.children_user + t.children_system
-
-
-def _parse_set(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"error: --set {item!r}: expected KEY=VALUE")
-        out[key] = yaml.safe_load(value)
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,10 +70,14 @@ def main(argv: list[str] | None = None) -> int:
 
     from erti.errors import ErtiError
     from erti.inference.run import reconstruct
-    from erti.inference.settings import preset_settings
+    from erti.inference.settings import preset_settings, setting_changes
     from erti.io.read import read_measurement
 
-    overrides = _parse_set(args.set)
+    try:
+        overrides = setting_changes(args.set)
+    except ErtiError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {os.cpu_count()} cores, load average {load:.1f} (shared machine)")
     if overrides:

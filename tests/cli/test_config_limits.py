@@ -8,7 +8,7 @@ import json
 import pytest
 
 from erti.errors import ErtiError
-from erti.inference.settings import ReconstructionSettings, load_settings
+from erti.inference.settings import ReconstructionSettings, load_settings, setting_changes
 from erti.reconstruction import Reconstruction
 from erti.simulate import load_scene_file
 
@@ -157,3 +157,26 @@ def test_deeply_nested_result_file_is_one_line(tmp_path):
     path.write_text(json.dumps(_result())[:-1] + ', "model": ' + "[" * 100000 + "]" * 100000 + "}")
     with pytest.raises(ErtiError, match="nested too deeply"):
         load_reconstruction(path)
+
+
+@pytest.mark.parametrize(
+    ("items", "words"),
+    [
+        (["iterations"], "expected KEY=VALUE"),
+        (["nokey=1"], "unknown setting 'nokey'"),
+        (["iterations=[1"], "malformed YAML"),
+        (["anneal_temperature=.inf"], "anneal_temperature must be"),
+        (["visible_facets_only=3"], "visible_facets_only must be true or false"),
+    ],
+)
+def test_set_items_are_refused_in_one_line(items, words):
+    with pytest.raises(ErtiError, match=words) as err:
+        setting_changes(items)
+    assert "\n" not in str(err.value)
+
+
+def test_set_items_become_setting_changes():
+    assert setting_changes(["iterations=500", "move_weights={turn: 0.1}"]) == {
+        "iterations": 500,
+        "move_weights": {"turn": 0.1},
+    }

@@ -534,6 +534,29 @@ def load_settings(path: str | os.PathLike, *, preset: str = "default") -> Recons
     return preset_settings(preset, d, source=str(path))
 
 
+def setting_changes(items: list[str], *, source: str = "--set") -> dict[str, Any]:
+    """``KEY=VALUE`` strings (each VALUE a YAML value, so JSON too) as a dict of changes.
+
+    Used by the scripts' ``--set`` options. The changes are checked like a settings
+    file's keys (unknown key, wrong type, impossible value).
+
+    Raises
+    ------
+    ErtiError
+        An item without ``=``, a malformed value, or a change the settings refuse.
+    """
+    from erti.io.structured import parse_yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ErtiError(f"{source} {item!r}: expected KEY=VALUE")
+        out[key] = parse_yaml(value, f"{source} {key}")
+    ReconstructionSettings.from_mapping(out, source=source)
+    return out
+
+
 #: Named settings (``erti reconstruct --preset NAME``): changes from the defaults.
 #: ``default`` is the defaults; ``fast`` runs 500 instead of 3000 moves per wedge per
 #: level (both levels kept); their speed and quality are measured in docs/inference.md.
