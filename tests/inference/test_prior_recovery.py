@@ -86,14 +86,7 @@ def _visible_reference():
         for cells, row in zip(combo, marks, strict=True):
             if len(cells) > 1:
                 m = np.array(row)
-                phys = np.column_stack(
-                    [
-                        R0_M + STEP_M * np.array(cells, float),
-                        np.minimum(np.exp(m[:, 1]), ceiling),
-                        np.exp(m[:, 0]),
-                        PHI_MAX * np.tanh(m[:, 2]),
-                    ]
-                )
+                phys = _physical(cells, m[:, 0], m[:, 1], m[:, 2], ceiling)
                 if hidden_facets(phys, 0.07).any():
                     visible = False
                     break
@@ -149,6 +142,27 @@ def _z_scores(res, ref) -> dict[str, float]:
     return z
 
 
+def _assert_count_distribution(res, p: np.ndarray) -> None:
+    """Chi-square of the number of facets (thinned samples) against probabilities ``p``."""
+    n = res.trace_num_facets[::10]
+    observed = np.bincount(n, minlength=len(p))[: len(p)]
+    keep = p * len(n) > 5
+    chi2 = stats.chisquare(observed[keep], p[keep] / p[keep].sum() * observed[keep].sum())
+    assert chi2.pvalue > 1e-4, (observed, p * len(n))
+
+
+def _physical(t, a, h, o, ceiling_m) -> np.ndarray:
+    """Tiny-model rows in physical units (written here, independently of erti)."""
+    return np.column_stack(
+        [
+            R0_M + STEP_M * np.asarray(t, float),
+            np.minimum(np.exp(h), ceiling_m),
+            np.exp(a),
+            PHI_MAX * np.tanh(o),
+        ]
+    )
+
+
 @pytest.fixture(scope="module")
 def reference():
     return _reference()
@@ -164,12 +178,7 @@ def test_sampler_recovers_the_prior(reference, compiled):
     bad = {k: round(v, 2) for k, v in z.items() if v > Z_LIMIT}
     assert not bad, f"prior not recovered: {bad} (all z: {z})"
     # the full distribution of the number of facets: chi-square on thinned samples
-    n = res.trace_num_facets[::10]
-    p = reference["p_n"]
-    observed = np.bincount(n, minlength=len(p))[: len(p)]
-    keep = p * len(n) > 5
-    chi2 = stats.chisquare(observed[keep], p[keep] / p[keep].sum() * observed[keep].sum())
-    assert chi2.pvalue > 1e-4, (observed, p * len(n))
+    _assert_count_distribution(res, reference["p_n"])
     # the marks' full marginal: two-sample KS against ancestral simulation (thinned)
     pooled = np.concatenate([rows for _, rows in res.samples[::10]])
     for c in (1, 2, 3):
@@ -293,24 +302,12 @@ def test_sampler_recovers_the_prior_with_the_visibility_condition(visible_refere
     for (idx, rows), ceiling in zip(res.samples[::25], res.trace_ceiling[::25, 0], strict=True):
         for k in np.unique(idx):
             r = rows[idx == k]
-            phys = np.column_stack(
-                [
-                    R0_M + STEP_M * r[:, 0],
-                    np.minimum(np.exp(r[:, 2]), ceiling),
-                    np.exp(r[:, 1]),
-                    PHI_MAX * np.tanh(r[:, 3]),
-                ]
-            )
+            phys = _physical(r[:, 0], r[:, 1], r[:, 2], r[:, 3], ceiling)
             assert not hidden_facets(phys, 0.07).any()
     z = _visible_z_scores(res, ref)
     bad = {k: round(v, 2) for k, v in z.items() if v > Z_LIMIT}
     assert not bad, f"restricted prior not recovered: {bad} (all z: {z})"
-    n = res.trace_num_facets[::10]
-    p = ref["p_n"]
-    observed = np.bincount(n, minlength=len(p))[: len(p)]
-    keep = p * len(n) > 5
-    chi2 = stats.chisquare(observed[keep], p[keep] / p[keep].sum() * observed[keep].sum())
-    assert chi2.pvalue > 1e-4, (observed, p * len(n))
+    _assert_count_distribution(res, ref["p_n"])
     ks = stats.ks_2samp(res.trace_ceiling[::10, 0], ref["ceiling"])
     assert ks.pvalue > 1e-4, ks
 
