@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 from erti.errors import ErtiError
 from erti.inference.settings import setting_changes
 
@@ -12,5 +14,25 @@ def parse_set(items: list[str]) -> dict:
     ``error:`` line."""
     try:
         return setting_changes(items)
+    except ErtiError as exc:
+        raise SystemExit(f"error: {exc}") from None
+
+
+def seed_list(text: str) -> list[int]:
+    """A ``--seeds`` value: comma-separated non-negative integers (an argparse ``type``)."""
+    try:
+        seeds = [int(s) for s in text.split(",")]
+    except ValueError:
+        seeds = []
+    if not seeds or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"expected comma-separated seeds >= 0, got {text!r}")
+    return seeds
+
+
+def run_study(main) -> None:
+    """Run a study's ``main()``; an :class:`ErtiError` (a missing or unreadable data
+    file, say) exits with its one ``error:`` line."""
+    try:
+        main()
     except ErtiError as exc:
         raise SystemExit(f"error: {exc}") from None

@@ -19,7 +19,7 @@ import os
 from pathlib import Path
 
 import numpy as np
-from _cli import parse_set  # studies/_cli.py
+from _cli import parse_set, run_study, seed_list  # studies/_cli.py
 
 from erti.inference.run import reconstruct
 from erti.inference.settings import preset_settings
@@ -42,11 +42,11 @@ def faint_count(result) -> int:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="+", help="file stems, e.g. board_30s")
-    ap.add_argument("--seeds", default="0,1,2,3")
+    ap.add_argument("--seeds", type=seed_list, default="0,1,2,3")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--only-set", action="store_true", help="run the --set variant only")
     args = ap.parse_args(argv)
-    seeds = [int(s) for s in args.seeds.split(",")]
+    seeds = args.seeds
     variants = {} if args.only_set else dict(VARIANTS)
     if args.set:
         variants[" ".join(args.set)] = parse_set(args.set)
@@ -61,4 +61,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_study(main)

@@ -22,6 +22,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from _cli import run_study, seed_list  # studies/_cli.py
 
 from erti.forward import hidden_facets
 from erti.inference.diagnostics import rank_rhat
@@ -81,9 +82,9 @@ def run(stem: str, seed: int, visible_only: bool) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", default=list(FILES), help="file stems")
-    ap.add_argument("--seeds", default="0,1", help="comma-separated sampler seeds")
+    ap.add_argument("--seeds", type=seed_list, default="0,1", help="comma-separated sampler seeds")
     args = ap.parse_args()
-    seeds = [int(x) for x in args.seeds.split(",")]
+    seeds = args.seeds
     print(
         f"{'file':20s} {'seed':>4s} {'condition':>9s} {'hidden':>6s} {'corr':>6s} "
         f"{'R-hat all':>9s} {'R-hat visible':>13s}  visible facets per chain"
@@ -110,4 +111,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_study(main)
