@@ -13,7 +13,7 @@ from scipy.sparse.csgraph import connected_components
 from tiny_model import tiny_posterior
 
 from erti.inference.moves import GroupMark
-from erti.inference.moves.base import GLOBAL, KernelContext, make_scratch
+from erti.inference.moves.base import GLOBAL, make_context, make_scratch
 from erti.inference.moves.group_mark import group_mark_kernel, neighbour_run
 
 
@@ -64,7 +64,7 @@ def test_proposal_moves_one_mark_of_the_run_by_one_common_step():
     F[0, 0], F[1, 0], F[2, 0] = [2, 0.1, 0.2, 0.3], [3, 0.4, 0.5, 0.6], [9, 0.7, 0.8, 0.9]
     # cells 2 and 3 are neighbours (<= NEIGHBOUR = 2 cells apart), cell 9 is not
     scalars = np.array([3.0, 2.0, 0.0, 0.0])
-    ctx = KernelContext(post.data, post.prior)
+    ctx = make_context(post)
     scratch = make_scratch(3, post.capacity)
     rng = np.random.default_rng(0)
     changed_marks = set()

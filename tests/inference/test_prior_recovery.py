@@ -313,6 +313,22 @@ def test_sampler_recovers_the_prior_with_the_visibility_condition(visible_refere
 
 
 @pytest.mark.slow
+def test_sampler_with_the_tempered_wedge_move_recovers_the_prior(visible_reference):
+    """The tempered wedge move's inner births, deaths, shifts and mark steps, with the
+    likelihood off (its tempering is checked with the likelihood on in
+    ``test_tempered_wedge.py``); the compiled loop (both loops give the same trace)."""
+    post = tiny_posterior(visible_only=True)
+    moves, weights = default_moves(post, tempered=True)
+    weights[-1] = 0.6  # enough tempered transitions to matter
+    res = _run(moves, weights, compiled=True, post=post)
+    assert res.acceptance["tempered"][0] > 1000
+    z = _visible_z_scores(res, visible_reference)
+    bad = {k: round(v, 2) for k, v in z.items() if v > Z_LIMIT}
+    assert not bad, f"restricted prior not recovered: {bad} (all z: {z})"
+    _assert_count_distribution(res, visible_reference["p_n"])
+
+
+@pytest.mark.slow
 def test_negative_control_the_unconditioned_sampler_fails_the_visibility_reference(
     visible_reference,
 ):

@@ -107,6 +107,15 @@ def test_both_loops_same_whole_trace_with_likelihood(small_room):
     _assert_same_chain(a, b)
 
 
+def test_both_loops_same_whole_trace_with_the_tempered_wedge_move(small_room):
+    post, start, s = small_room
+    s = s.replace(move_weights={**s.move_weights, "tempered_wedge": 0.05})
+    moves, weights = build_moves(post, s)
+    a, b = _both_loops(post, start, moves, weights, 800, 12, burn_in=200, thin=40)
+    assert a.acceptance["tempered"][1] > 0
+    _assert_same_chain(a, b)
+
+
 @pytest.mark.parametrize("compiled", [False, True], ids=["python-loop", "compiled-loop"])
 def test_sample_j_is_the_state_after_move_burn_in_plus_j_thin(small_room, compiled):
     post, start, s = small_room

@@ -16,6 +16,7 @@ from erti.inference.moves import (
     Mark,
     Relocate,
     Shift,
+    TemperedWedge,
     Turn,
 )
 from erti.inference.posterior import LevelData, Posterior
@@ -79,8 +80,11 @@ def tiny_posterior(*, visible_only: bool = False) -> Posterior:
     return Posterior(data, prior, ceiling_prior=CEILING_PRIOR, use_likelihood=False, capacity=4)
 
 
-def default_moves(post: Posterior):
-    return (
+def default_moves(post: Posterior, *, tempered: bool = False):
+    """Every registered kind of move with test parameters (``tempered``: and the
+    tempered wedge move, which mixes so well within a wedge that it would hide a wrong
+    move's bias from the negative controls)."""
+    moves, weights = (
         [
             BirthDeath(post),
             DilateErode(post, DILATE),
@@ -94,6 +98,12 @@ def default_moves(post: Posterior):
         ],
         [0.25, 0.2, 0.2, 0.3, 0.05, 0.05, 0.15, 0.15, 0.15],
     )
+    if tempered:
+        moves.append(
+            TemperedWedge(post, rungs=3, max_temperature=8.0, steps=1, shift_std_cells=2.0)
+        )
+        weights.append(0.1)
+    return moves, weights
 
 
 def wedge_subsets() -> list[tuple[int, ...]]:

@@ -30,7 +30,7 @@ import numpy as np
 from numba import literal_unroll
 
 from erti.inference.moves.base import CEILING, GLOBAL, NOT_APPLICABLE, propose_kernel
-from erti.inference.posterior import wedge_hidden, wedge_loglik_compiled, wedge_unchanged
+from erti.inference.posterior import wedge_loglik_visible, wedge_unchanged
 from erti.inference.prior import _full, _local, ceiling_log_prior
 
 __all__ = [
@@ -170,11 +170,9 @@ def track_map(F, n, loglik, scalars, map_F, map_n, map_loglik, map_scalars):
 @numba.njit(cache=True)
 def _loglik(rows, nk, k, ceil_h, ceil_a, d, phi_max, visible_only, use_lik, w):
     """Wedge ``k``'s log-likelihood, ``-inf`` where the visibility condition fails."""
-    if visible_only and wedge_hidden(d, k, rows, nk, ceil_h, phi_max, w.phys):
-        return -np.inf
-    if not use_lik:
-        return 0.0
-    return wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, w.phys, w.model, w.work)
+    return wedge_loglik_visible(
+        d, k, rows, nk, ceil_h, ceil_a, phi_max, visible_only, use_lik, w.phys, w.model, w.work
+    )
 
 
 def _run_segment(

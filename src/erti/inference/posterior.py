@@ -356,6 +356,25 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
     return ll
 
 
+@numba.njit(cache=True)
+def wedge_loglik_visible(
+    d, k, rows, nk, ceil_h, ceil_a, phi_max, visible_only, use_lik, phys, model, work
+):
+    """Wedge ``k``'s log-likelihood as the samplers see it (compiled).
+
+    ``-inf`` where the prior's visibility condition fails (:func:`wedge_hidden`, if
+    ``visible_only``), else 0 without the likelihood (``use_lik`` false: the prior is
+    sampled), else :func:`wedge_loglik_compiled`. The compiled loop and the moves that
+    evaluate the likelihood themselves (:mod:`erti.inference.moves.tempered_wedge`)
+    call it.
+    """
+    if visible_only and wedge_hidden(d, k, rows, nk, ceil_h, phi_max, phys):
+        return -np.inf
+    if not use_lik:
+        return 0.0
+    return wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, work)
+
+
 class FitStatistics(NamedTuple):
     """Goodness of fit of a state, with the nuisance terms at their posterior mean.
 

@@ -46,9 +46,9 @@ from erti.inference.moves.base import (
     CEILING,
     GLOBAL,
     NOT_APPLICABLE,
-    KernelContext,
     KernelMove,
     Move,
+    make_context,
     make_scratch,
 )
 from erti.inference.posterior import Posterior
@@ -148,7 +148,7 @@ class Walker:
         self.map_loglik, self.map_scalars = self.loglik.copy(), self.scalars.copy()
         self.map_scalars[3] = -np.inf
         L, K = self.F.shape[:2]
-        self.ctx = KernelContext(posterior.data, posterior.prior)
+        self.ctx = make_context(posterior, self.beta)
         self.scratch = make_scratch(L, K)
         self.work = make_loop_work(L, K, posterior.data.num_bins) if self.compiled else None
         self.move_params = tuple(getattr(m, "params", None) for m in self.moves)
@@ -159,6 +159,18 @@ class Walker:
         self.trace_num_facets: list[int] = []
         self.trace_ceiling: list[tuple[float, float]] = []
         self.samples: list[tuple[np.ndarray, np.ndarray]] = []
+
+    @property
+    def beta(self) -> float:
+        """Inverse temperature of the likelihood (1: the posterior); the moves see it too."""
+        return self._beta
+
+    @beta.setter
+    def beta(self, value: float) -> None:
+        self._beta = float(value)
+        ctx = getattr(self, "ctx", None)
+        if ctx is not None:
+            ctx.beta[0] = self._beta
 
     @staticmethod
     def can_compile(posterior: Posterior, moves: Sequence[Move]) -> bool:

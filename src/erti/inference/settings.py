@@ -179,6 +179,14 @@ class ReconstructionSettings:
     turn_step_std : float
         Random-walk std of the transformed orientation in the turn move
         (:mod:`erti.inference.moves.turn`).
+    tempered_wedge_rungs, tempered_wedge_max_temperature : int, float
+        The tempered wedge move's ladder (:mod:`erti.inference.moves.tempered_wedge`):
+        ``rungs`` inverse temperatures ``T^(-j/rungs)`` below the chain's, down to
+        ``1 / max_temperature``.
+    tempered_wedge_steps : int
+        Its inner Metropolis-Hastings steps per rung (up and down).
+    tempered_wedge_shift_std_m : float
+        Std of its inner range shifts (m).
     candidate_floor : float
         Weight of the uniform part of the birth-range distribution (the rest follows
         the matched filter), keeping every range reachable.
@@ -212,6 +220,7 @@ class ReconstructionSettings:
             "relocate": 0.0,
             "group_mark": 0.0,
             "turn": 0.0,
+            "tempered_wedge": 0.0,
         }
     )
     thin: int = 2
@@ -263,6 +272,10 @@ class ReconstructionSettings:
     mark_flip_probability: float = 0.1
     ceiling_step_std: float = 0.004
     turn_step_std: float = 0.3
+    tempered_wedge_rungs: int = 8
+    tempered_wedge_max_temperature: float = 30.0
+    tempered_wedge_steps: int = 2
+    tempered_wedge_shift_std_m: float = 0.1
     candidate_floor: float = 0.05
 
     min_height_m: float = 0.1
@@ -352,6 +365,16 @@ class ReconstructionSettings:
             "a number >= 1",
         )
         integer("tempering_swap_every", 1, MAX_ITERATIONS)
+        integer("tempered_wedge_rungs", 1, 100)
+        integer("tempered_wedge_steps", 1, 1000)
+        need(
+            isinstance(self.tempered_wedge_max_temperature, (int, float))
+            and not isinstance(self.tempered_wedge_max_temperature, bool)
+            and math.isfinite(self.tempered_wedge_max_temperature)
+            and self.tempered_wedge_max_temperature > 1,
+            "tempered_wedge_max_temperature",
+            "a finite number > 1",
+        )
         need(
             isinstance(self.anneal_temperature, (int, float))
             and not isinstance(self.anneal_temperature, bool)
@@ -392,6 +415,7 @@ class ReconstructionSettings:
             "mark_step_std",
             "ceiling_step_std",
             "turn_step_std",
+            "tempered_wedge_shift_std_m",
             "match_radius_m",
             "max_mean_loglik_loss",
             "interreflection_length_m",

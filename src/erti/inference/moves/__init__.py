@@ -13,6 +13,7 @@ from erti.inference.moves.group_mark import GroupMark
 from erti.inference.moves.mark import Mark
 from erti.inference.moves.relocate import Relocate
 from erti.inference.moves.shift import Shift
+from erti.inference.moves.tempered_wedge import TemperedWedge
 from erti.inference.moves.turn import Turn
 
 __all__ = [
@@ -28,5 +29,6 @@ __all__ = [
     "Proposal",
     "Relocate",
     "Shift",
+    "TemperedWedge",
     "Turn",
 ]

@@ -55,6 +55,7 @@ __all__ = [
     "Move",
     "Proposal",
     "Scratch",
+    "make_context",
     "make_scratch",
     "propose_kernel",
 ]
@@ -94,16 +95,35 @@ class Proposal(NamedTuple):
 
 
 class KernelContext(NamedTuple):
-    """What a kernel may read besides the state: the level's data and prior.
+    """What a kernel may read besides the state: the level's data, prior and target.
 
     Attributes
     ----------
     data : LevelData
     prior : PriorParams
+    use_likelihood : bool
+        ``False``: the chain samples the prior (the likelihood is 0, or ``-inf`` where
+        the visibility condition fails).
+    beta : ndarray of shape (1,)
+        The chain's current inverse temperature of the likelihood (1: the posterior),
+        kept up to date by the sampler; read by moves that evaluate the likelihood
+        themselves.
     """
 
     data: Any
     prior: Any
+    use_likelihood: bool
+    beta: np.ndarray
+
+
+def make_context(posterior: Posterior, beta: float = 1.0) -> KernelContext:
+    """The :class:`KernelContext` of ``posterior`` at inverse temperature ``beta``."""
+    return KernelContext(
+        posterior.data,
+        posterior.prior,
+        bool(posterior.use_likelihood),
+        np.array([float(beta)]),
+    )
 
 
 class Scratch(NamedTuple):
@@ -202,7 +222,7 @@ class KernelMove(Move):
     def propose(self, state: State, rng: np.random.Generator) -> Proposal | None:
         """Run the kernel on ``state`` (needs ``self.post``, the posterior, for the context)."""
         post = getattr(self, "post", None)
-        ctx = KernelContext(post.data, post.prior) if post is not None else None
+        ctx = make_context(post) if post is not None else None
         K = state.F.shape[1]
         scratch = getattr(self, "_scratch", None)
         if scratch is None or scratch.tmpF.shape != state.F.shape:

@@ -1,0 +1,298 @@
+"""Tempered wedge: a tempered transition (Neal 1996) of one wedge's facets.
+
+The chains' modes are often a single wedge's alternatives that no single move connects:
+a wall 20-30 cm nearer together with a short black facet in front of it, say, which
+the other chain's state would gain 20-100 in log posterior by taking but can reach only
+through states far worse than both (docs/inference.md, section 8.6). This move heats
+*one wedge's* likelihood, lets that wedge's facets wander at the higher temperatures,
+cools it again, and proposes where it ends.
+
+With ``p_j(x) = prior(x) L_k(x)^(beta_j) prod_{l != k} L_l(x)``, the chain's target
+``p_0`` (``beta_0`` = the chain's inverse temperature) and a ladder
+``beta_0 > beta_1 > ... > beta_R`` (``beta_j = beta_0 T^(-j/R)``), the move draws a
+wedge ``k`` uniformly and runs
+
+    x^_0 = x,  x^_j = T_j(x^_(j-1))  (j = 1..R),  xv_R = x^_R,  xv_(j-1) = T_j(xv_j)  (j = R..1)
+
+where ``T_j`` is ``steps`` random-scan Metropolis-Hastings steps on wedge ``k`` alone,
+each reversible with respect to ``p_j`` (a birth at a candidate range with marks from
+the conditional prior / the death of one of the wedge's facets, a range shift, a mark
+step or orientation flip). The end ``x' = xv_0`` is accepted with probability
+``min(1, A)``,
+
+    log A = sum_(j=0)^(R-1) (beta_(j+1) - beta_j) log L_k(x^_j)
+          + sum_(j=0)^(R-1) (beta_j - beta_(j+1)) log L_k(xv_j)
+
+(Neal 1996, eq. 11): the up-and-down path of reversible transitions is its own reverse,
+so ``A`` satisfies detailed balance with respect to ``p_0``. Only wedge ``k``'s
+likelihood is tempered, so its differences between rungs are those of one wedge's
+data (tens), not of the whole measurement's (thousands): a short ladder suffices, where
+replica exchange over the whole likelihood needed tens of rungs (section 8.1).
+
+The sampler accepts with ``d_prior + beta_0 d_lik + log_ratio``; the kernel returns
+``log_ratio = log A - d_prior - beta_0 d_lik`` so that the two agree. Its inner steps
+evaluate the Gaussian likelihood, so the move runs only with ``likelihood:
+gaussian``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from erti.errors import ErtiError
+from erti.forward.kernels import STRIP_SCRATCH, WORK_PER_FACET
+from erti.inference.moves._kernels import birth_marks_mean_std, draw_cell
+from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
+from erti.inference.moves.birth_death import candidate_distribution
+from erti.inference.posterior import wedge_loglik_visible
+from erti.inference.prior import _local, _normal_logpdf
+
+__all__ = ["TemperedWedge", "TemperedWedgeParams", "tempered_ladder"]
+
+
+class TemperedWedgeParams(NamedTuple):
+    """Parameters of :class:`TemperedWedge`.
+
+    Attributes
+    ----------
+    ladder : ndarray of shape (R,)
+        ``beta_j / beta_0`` for ``j = 1..R``, decreasing, in (0, 1).
+    steps : int
+        Inner Metropolis-Hastings steps per rung, up and down.
+    shift_std_cells : float
+        Std of the inner range shifts, in cells.
+    mark_step : float
+        Std of the inner mark steps (transformed units).
+    flip_probability : float
+        Probability that an inner mark step is an orientation flip.
+    cdf : ndarray of shape (L, G)
+        Cumulative birth-range distribution of each wedge (the birth move's).
+    log_q : ndarray of shape (L, G)
+        Its log probabilities.
+    """
+
+    ladder: np.ndarray
+    steps: int
+    shift_std_cells: float
+    mark_step: float
+    flip_probability: float
+    cdf: np.ndarray
+    log_q: np.ndarray
+
+
+def tempered_ladder(rungs: int, max_temperature: float) -> np.ndarray:
+    """``beta_j / beta_0 = T^(-j/R)`` for ``j = 1..R`` (geometric, hottest last)."""
+    j = np.arange(1, int(rungs) + 1, dtype=float)
+    return np.asarray(float(max_temperature) ** (-j / int(rungs)))
+
+
+@numba.njit(cache=True)
+def _inner_step(params, F, n, k, ceil_h, ceil_a, cur, m, ll, lp, b, ctx, prop, bufs, rng):
+    """One random-scan MH step on wedge ``k`` (rows ``cur[:m]``) at inverse temperature ``b``.
+
+    The step is reversible with respect to ``prior * L_k^b`` with the other wedges held
+    fixed. Updates ``cur`` in place; returns ``(m, ll, lp)``.
+    """
+    d, p = ctx.data, ctx.prior
+    lo, hi, buf, mean, std, phys, model, work = bufs
+    K = F.shape[1]
+    G = p.num_cells
+    u = rng.random()
+    lr = 0.0
+    for i in range(m):
+        prop[i] = cur[i]
+    mm = m
+    if u < 0.3:  # birth or death within wedge k (1/2 each)
+        if rng.random() < 0.5:
+            if m >= K:
+                return m, ll, lp
+            t = float(draw_cell(params.cdf[k], rng.random()))
+            birth_marks_mean_std(F, n, k, t, p, buf, mean, std)
+            prop[m, 0] = t
+            lg = 0.0
+            for c in range(3):
+                prop[m, 1 + c] = mean[c] + std[c] * rng.standard_normal()
+                lg += _normal_logpdf(prop[m, 1 + c], mean[c], std[c])
+            mm = m + 1
+            # q(birth) = q_k(t) g(m | parents); q(reverse death) = 1 / (m + 1)
+            lr = -math.log(m + 1) - params.log_q[k, int(t)] - lg
+        else:
+            if m == 0:
+                return m, ll, lp
+            i = rng.integers(0, m)
+            t = cur[i, 0]
+            birth_marks_mean_std(F, n, k, t, p, buf, mean, std)
+            lg = 0.0
+            for c in range(3):
+                lg += _normal_logpdf(cur[i, 1 + c], mean[c], std[c])
+            lr = math.log(m) + params.log_q[k, int(t)] + lg
+            mm = 0
+            for j in range(m):
+                if j != i:
+                    prop[mm] = cur[j]
+                    mm += 1
+    elif u < 0.6:  # range shift of one facet (symmetric)
+        if m == 0:
+            return m, ll, lp
+        i = rng.integers(0, m)
+        step = float(np.rint(params.shift_std_cells * rng.standard_normal()))
+        if step == 0.0:
+            step = 1.0 if rng.random() < 0.5 else -1.0
+        t = cur[i, 0] + step
+        if t < 0 or t > G - 1:
+            return m, ll, lp
+        prop[i, 0] = t
+    else:  # one mark of one facet, or an orientation flip (symmetric)
+        if m == 0:
+            return m, ll, lp
+        i = rng.integers(0, m)
+        if rng.random() < params.flip_probability:
+            prop[i, 3] = -prop[i, 3]
+        else:
+            c = 1 + rng.integers(0, 3)
+            prop[i, c] += params.mark_step * rng.standard_normal()
+    new_lp = _local(F, n, prop, mm, k, p, lo, hi, buf)
+    if new_lp == -np.inf:
+        return m, ll, lp
+    new_ll = wedge_loglik_visible(
+        d,
+        k,
+        prop,
+        mm,
+        ceil_h,
+        ceil_a,
+        p.orientation_max_rad,
+        p.visible_only,
+        ctx.use_likelihood,
+        phys,
+        model,
+        work,
+    )
+    if new_ll == -np.inf:
+        return m, ll, lp
+    if math.log(rng.random() + 1e-300) < (new_lp - lp) + b * (new_ll - ll) + lr:
+        for i in range(mm):
+            cur[i] = prop[i]
+        return mm, new_ll, new_lp
+    return m, ll, lp
+
+
+@numba.njit(cache=True)
+def tempered_wedge_kernel(params, F, n, scalars, ctx, rng, scratch):
+    """A tempered transition of one wedge drawn uniformly; kinds ``("tempered",)``."""
+    d, p = ctx.data, ctx.prior
+    L, K = n.shape[0], F.shape[1]
+    k = rng.integers(0, L)
+    ceil_h, ceil_a = scalars[0], scalars[1]
+    beta0 = ctx.beta[0]
+    T = d.y.shape[1]
+    bufs = (
+        np.empty(3 * K + 6, np.int64),
+        np.empty(3 * K + 6, np.int64),
+        np.empty(3),
+        np.empty(3),
+        np.empty(3),
+        np.empty((K + 1, 4)),
+        np.empty(T),
+        np.empty(T + WORK_PER_FACET * (K + 1) + STRIP_SCRATCH),
+    )
+    cur = scratch.out
+    prop = np.empty((K + 1, 4))
+    m = n[k]
+    for i in range(m):
+        cur[i] = F[k, i]
+    lo, hi, buf = bufs[0], bufs[1], bufs[2]
+    lp0 = _local(F, n, cur, m, k, p, lo, hi, buf)
+    ll0 = wedge_loglik_visible(
+        d,
+        k,
+        cur,
+        m,
+        ceil_h,
+        ceil_a,
+        p.orientation_max_rad,
+        p.visible_only,
+        ctx.use_likelihood,
+        bufs[5],
+        bufs[6],
+        bufs[7],
+    )
+    if lp0 == -np.inf or ll0 == -np.inf:  # not a state of the chain (cannot happen)
+        return NOT_APPLICABLE, 0, 0.0, 0
+    lp, ll = lp0, ll0
+    R = params.ladder.shape[0]
+    log_a = 0.0
+    b_prev = beta0
+    for j in range(R):  # up: x^_j -> x^_(j+1) with T_(j+1)
+        b = beta0 * params.ladder[j]
+        log_a += (b - b_prev) * ll
+        for _ in range(params.steps):
+            m, ll, lp = _inner_step(
+                params, F, n, k, ceil_h, ceil_a, cur, m, ll, lp, b, ctx, prop, bufs, rng
+            )
+        b_prev = b
+    for j in range(R - 1, -1, -1):  # down: xv_(j+1) -> xv_j with T_(j+1)
+        b = beta0 * params.ladder[j]
+        for _ in range(params.steps):
+            m, ll, lp = _inner_step(
+                params, F, n, k, ceil_h, ceil_a, cur, m, ll, lp, b, ctx, prop, bufs, rng
+            )
+        b_next = beta0 * params.ladder[j - 1] if j > 0 else beta0
+        log_a += (b_next - b) * ll
+    return k, m, log_a - (lp - lp0) - beta0 * (ll - ll0), 0
+
+
+class TemperedWedge(KernelMove):
+    """Heat one wedge's likelihood, let its facets wander, cool it, propose the end."""
+
+    name = "tempered_wedge"
+    kinds = ("tempered",)
+    Params = TemperedWedgeParams
+    kernel = tempered_wedge_kernel
+
+    def __init__(
+        self,
+        posterior,
+        *,
+        rungs: int = 8,
+        max_temperature: float = 30.0,
+        steps: int = 2,
+        shift_std_cells: float = 5.0,
+        mark_step: float = 0.3,
+        flip_probability: float = 0.1,
+    ) -> None:
+        if posterior.likelihood != "gaussian":
+            raise ErtiError(
+                "move_weights.tempered_wedge needs likelihood: gaussian "
+                f"(its inner steps evaluate it), got {posterior.likelihood!r}"
+            )
+        self.post = posterior
+        cdf, log_q = candidate_distribution(posterior.data.log_candidates)
+        self.params = TemperedWedgeParams(
+            tempered_ladder(rungs, max_temperature),
+            int(steps),
+            float(shift_std_cells),
+            float(mark_step),
+            float(flip_probability),
+            cdf,
+            log_q,
+        )
+
+    @classmethod
+    def from_settings(cls, posterior, settings) -> TemperedWedge:
+        """``tempered_wedge_rungs``, ``_max_temperature``, ``_steps``, ``_shift_std_m``;
+        the inner mark steps are the mark move's (``mark_step_std``,
+        ``mark_flip_probability``)."""
+        return cls(
+            posterior,
+            rungs=settings.tempered_wedge_rungs,
+            max_temperature=settings.tempered_wedge_max_temperature,
+            steps=settings.tempered_wedge_steps,
+            shift_std_cells=settings.tempered_wedge_shift_std_m / posterior.data.range_step_m,
+            mark_step=settings.mark_step_std,
+            flip_probability=settings.mark_flip_probability,
+        )
