@@ -29,10 +29,12 @@ from tiny_model import (
     default_moves,
     exact_configurations,
     tiny_posterior,
+    tiny_posterior_with_data,
 )
 
 from erti.forward import hidden_facets
-from erti.inference.moves import BirthDeath, Relocate, Turn
+from erti.inference.moves import BirthDeath, Relocate, TemperedWedge, Turn
+from erti.inference.posterior import Posterior
 from erti.inference.sampler import run_chain
 
 NUM_MOVES = 240_000
@@ -313,12 +315,27 @@ def test_sampler_recovers_the_prior_with_the_visibility_condition(visible_refere
 
 
 @pytest.mark.slow
-def test_sampler_with_the_tempered_wedge_move_recovers_the_prior(visible_reference):
+@pytest.mark.parametrize("guided", [False, True], ids=["births-from-q_k", "guided-births"])
+def test_sampler_with_the_tempered_wedge_move_recovers_the_prior(visible_reference, guided):
     """The tempered wedge move's inner births, deaths, shifts and mark steps, with the
     likelihood off (its tempering is checked with the likelihood on in
-    ``test_tempered_wedge.py``); the compiled loop (both loops give the same trace)."""
+    ``test_tempered_wedge.py``); the compiled loop (both loops give the same trace).
+    Guided births draw their range from the residual of the state: with the likelihood
+    off the data do not change the target, only this proposal, so the guided variant runs
+    on the data of ``tiny_posterior_with_data`` (one facet's light), where the residual,
+    and so the birth distribution, changes with the state; the reverse death must
+    evaluate it at the state after the death."""
     post = tiny_posterior(visible_only=True)
+    if guided:
+        data = tiny_posterior_with_data().data
+        post = Posterior(
+            data, post.prior, ceiling_prior=CEILING_PRIOR, use_likelihood=False, capacity=4
+        )
     moves, weights = default_moves(post, tempered=True)
+    if guided:
+        moves[-1] = TemperedWedge(
+            post, rungs=3, max_temperature=8.0, steps=1, shift_std_cells=2.0, guided=True
+        )
     weights[-1] = 0.6  # enough tempered transitions to matter
     res = _run(moves, weights, compiled=True, post=post)
     assert res.acceptance["tempered"][0] > 1000

@@ -21,7 +21,7 @@ from tiny_model import default_moves, tiny_posterior_with_data
 
 from erti.errors import ErtiError
 from erti.inference.moves import Move, TemperedWedge
-from erti.inference.moves.tempered_wedge import tempered_ladder
+from erti.inference.moves.tempered_wedge import bin_of_cell, onset_log_q, tempered_ladder
 from erti.inference.sampler import run_chain
 
 NUM_MOVES = 120_000
@@ -60,8 +60,10 @@ def _z(a, b) -> dict[str, float]:
     return out
 
 
-def _tt(post) -> TemperedWedge:
-    return TemperedWedge(post, rungs=3, max_temperature=20.0, steps=2, shift_std_cells=2.0)
+def _tt(post, guided: bool = False) -> TemperedWedge:
+    return TemperedWedge(
+        post, rungs=3, max_temperature=20.0, steps=2, shift_std_cells=2.0, guided=guided
+    )
 
 
 class _PathEndAlwaysTaken(Move):
@@ -115,10 +117,11 @@ def test_ladder_is_geometric_below_the_chain():
 
 
 @pytest.mark.slow
-def test_tempered_transitions_sample_the_target(target):
+@pytest.mark.parametrize("guided", [False, True], ids=["births-from-q_k", "guided-births"])
+def test_tempered_transitions_sample_the_target(target, guided):
     post, beta, plain = target
     moves, weights = _plain(post)
-    res = _run([*moves, _tt(post)], [*weights, 3.0], 2, beta)
+    res = _run([*moves, _tt(post, guided)], [*weights, 3.0], 2, beta)
     accepted, proposed = res.acceptance["tempered"]
     assert proposed > 0.5 * NUM_MOVES and 0.05 < accepted / proposed < 0.98
     z = _z(res, plain)
@@ -139,3 +142,35 @@ def test_needs_the_gaussian_likelihood():
     post.likelihood = "skellam"
     with pytest.raises(ErtiError, match="tempered_wedge needs likelihood: gaussian"):
         TemperedWedge(post)
+
+
+def test_onset_distribution_against_a_direct_computation():
+    """``onset_log_q`` against the formula computed here with numpy, on a residual with
+    one unexplained step: normalised, and largest on the cells of the step's bin."""
+    post = tiny_posterior_with_data()
+    d = post.data
+    T, G = d.y.shape[1], d.num_cells
+    model = np.zeros(T)
+    y = np.zeros(T)
+    y[19:] = 3.0  # unexplained light starting at bin 19 (which holds a cell)
+    d = d._replace(y=np.tile(y, (d.y.shape[0], 1)), inv_var=np.ones_like(d.y))
+    cells = bin_of_cell(d)
+    # a facet at the cell's range starts returning light at 2 r / c: its bin, here
+    r = d.min_range_m + d.range_step_m * np.arange(G)
+    expected_bins = np.floor((2 * r / 299_792_458.0 - d.first_bin_s) / d.bin_width_s)
+    expected_bins[(expected_bins < 0) | (expected_bins >= T)] = -1
+    np.testing.assert_array_equal(cells, expected_bins)
+    lq = onset_log_q(d, 1, model, 0.05, cells, np.empty(G))
+    z = y.copy()
+    o = np.array(
+        [(z[b : b + 3].sum() - z[max(b - 3, 0) : b].sum()) / np.sqrt(6.0) for b in range(T)]
+    )
+    s2 = np.maximum(o, 0.0) ** 2
+    n_b = np.bincount(cells[cells >= 0], minlength=T).astype(float)
+    held = n_b > 0
+    q = np.full(G, 0.05 / G)
+    inside = cells >= 0
+    q[inside] += 0.95 * s2[cells[inside]] / (s2[held].sum() * n_b[cells[inside]])
+    np.testing.assert_allclose(np.exp(lq), q, rtol=1e-12)
+    assert np.exp(lq).sum() == pytest.approx(1.0)
+    assert set(cells[np.exp(lq) == np.exp(lq).max()]) == {19}

@@ -187,6 +187,10 @@ class ReconstructionSettings:
         Its inner Metropolis-Hastings steps per rung (up and down).
     tempered_wedge_shift_std_m : float
         Std of its inner range shifts (m).
+    tempered_wedge_guided : bool
+        Its inner births draw their range from where the wedge's residual rises
+        (:func:`erti.inference.moves.tempered_wedge.onset_log_q`) instead of the
+        matched filter's fixed ``q_k``.
     candidate_floor : float
         Weight of the uniform part of the birth-range distribution (the rest follows
         the matched filter), keeping every range reachable.
@@ -276,6 +280,7 @@ class ReconstructionSettings:
     tempered_wedge_max_temperature: float = 30.0
     tempered_wedge_steps: int = 2
     tempered_wedge_shift_std_m: float = 0.1
+    tempered_wedge_guided: bool = False
     candidate_floor: float = 0.05
 
     min_height_m: float = 0.1
@@ -393,6 +398,7 @@ class ReconstructionSettings:
             "visible_shift",
             "interreflection",
             "visible_facets_only",
+            "tempered_wedge_guided",
         ):
             need(isinstance(getattr(self, key), bool), key, "true or false")
         for key in (

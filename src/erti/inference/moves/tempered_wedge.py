@@ -43,12 +43,13 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
 from erti.forward.kernels import STRIP_SCRATCH, WORK_PER_FACET
 from erti.inference.moves._kernels import birth_marks_mean_std, draw_cell
 from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
 from erti.inference.moves.birth_death import candidate_distribution
-from erti.inference.posterior import wedge_loglik_visible
+from erti.inference.posterior import _wedge_model, wedge_loglik_visible
 from erti.inference.prior import _local, _normal_logpdf
 
 __all__ = ["TemperedWedge", "TemperedWedgeParams", "tempered_ladder"]
@@ -82,12 +83,108 @@ class TemperedWedgeParams(NamedTuple):
     flip_probability: float
     cdf: np.ndarray
     log_q: np.ndarray
+    guided: bool = False
+    floor: float = 0.05
+    bin_of_cell: np.ndarray = np.zeros(0, np.int64)
+
+
+@numba.njit(cache=True)
+def onset_log_q(d, k, model, floor, bin_of_cell, out):
+    """Log birth-range distribution over the cells from where wedge ``k``'s residual rises.
+
+    ``z = (y - gain model) sqrt(w)`` (the residual of the state whose unit-gain model is
+    ``model``, in noise units); its onset statistic per bin ``o_b = (z_b + z_(b+1) +
+    z_(b+2) - z_(b-1) - z_(b-2) - z_(b-3)) / sqrt(6)``; ``q(cell) = floor / G + (1 -
+    floor) max(0, o_b)^2 / (S n_b)`` with ``b`` the cell's bin, ``n_b`` the number of
+    cells in it and ``S = sum_b max(0, o_b)^2`` over the bins holding cells. A facet at
+    range ``r`` starts returning light at its bin, so light the state does not explain
+    draws births to where it starts. Writes ``log q`` into ``out`` (G,).
+    """
+    y, w = d.y[k], d.inv_var[k]
+    T = y.shape[0]
+    G = out.shape[0]
+    z = np.empty(T)
+    for b in range(T):
+        z[b] = (y[b] - d.gain * model[b]) * math.sqrt(w[b])
+    s = np.zeros(T)
+    for b in range(T):
+        acc = 0.0
+        for j in range(3):
+            if b + j < T:
+                acc += z[b + j]
+            if b - 1 - j >= 0:
+                acc -= z[b - 1 - j]
+        o = acc / math.sqrt(6.0)
+        s[b] = o * o if o > 0.0 else 0.0
+    cells = np.zeros(T)
+    for t in range(G):
+        b = bin_of_cell[t]
+        if b >= 0:
+            cells[b] += 1.0
+    total = 0.0
+    for b in range(T):
+        if cells[b] > 0:
+            total += s[b]
+    for t in range(G):
+        q = floor / G
+        b = bin_of_cell[t]
+        if b >= 0 and total > 0.0:
+            q += (1.0 - floor) * s[b] / (total * cells[b])
+        elif total == 0.0:
+            q = 1.0 / G
+        out[t] = math.log(q)
+    return out
+
+
+def bin_of_cell(d) -> np.ndarray:
+    """ndarray (G,) int64: the analysis bin where light from each range cell starts, or -1.
+
+    A facet at range ``r`` first returns light at time ``2 r / c``
+    (docs/model.md), in bin ``floor((2 r / c - first_bin_s) / bin_width_s)``.
+    """
+    r = d.min_range_m + d.range_step_m * np.arange(d.num_cells)
+    b = np.floor((2.0 * r / SPEED_OF_LIGHT_M_PER_S - d.first_bin_s) / d.bin_width_s)
+    b = np.where((b >= 0) & (b < d.y.shape[1]), b, -1)
+    return np.ascontiguousarray(b.astype(np.int64))
 
 
 def tempered_ladder(rungs: int, max_temperature: float) -> np.ndarray:
     """``beta_j / beta_0 = T^(-j/R)`` for ``j = 1..R`` (geometric, hottest last)."""
     j = np.arange(1, int(rungs) + 1, dtype=float)
     return np.asarray(float(max_temperature) ** (-j / int(rungs)))
+
+
+@numba.njit(cache=True)
+def _state_log_q(params, d, k, rows, m, ceil_h, ceil_a, p, phys, model, work, lq):
+    """:func:`onset_log_q` of the state whose wedge ``k`` holds ``rows[:m]``."""
+    _wedge_model(
+        rows,
+        m,
+        ceil_h,
+        ceil_a,
+        d.model_half_angle_rad[k],
+        d.first_bin_s,
+        d.bin_width_s,
+        d.irf,
+        d.min_range_m,
+        d.range_step_m,
+        p.orientation_max_rad,
+        phys,
+        model,
+        work,
+    )
+    onset_log_q(d, k, model, params.floor, params.bin_of_cell, lq)
+
+
+@numba.njit(cache=True)
+def _draw_log_q(lq, u):
+    """The cell drawn by the uniform ``u`` from the log probabilities ``lq``."""
+    acc = 0.0
+    for t in range(lq.shape[0]):
+        acc += math.exp(lq[t])
+        if u < acc:
+            return t
+    return lq.shape[0] - 1
 
 
 @numba.njit(cache=True)
@@ -98,7 +195,7 @@ def _inner_step(params, F, n, k, ceil_h, ceil_a, cur, m, ll, lp, b, ctx, prop, b
     fixed. Updates ``cur`` in place; returns ``(m, ll, lp)``.
     """
     d, p = ctx.data, ctx.prior
-    lo, hi, buf, mean, std, phys, model, work = bufs
+    lo, hi, buf, mean, std, phys, model, work, lq = bufs
     K = F.shape[1]
     G = p.num_cells
     u = rng.random()
@@ -110,7 +207,13 @@ def _inner_step(params, F, n, k, ceil_h, ceil_a, cur, m, ll, lp, b, ctx, prop, b
         if rng.random() < 0.5:
             if m >= K:
                 return m, ll, lp
-            t = float(draw_cell(params.cdf[k], rng.random()))
+            if params.guided:
+                _state_log_q(params, d, k, cur, m, ceil_h, ceil_a, p, phys, model, work, lq)
+                t = float(_draw_log_q(lq, rng.random()))
+                log_qt = lq[int(t)]
+            else:
+                t = float(draw_cell(params.cdf[k], rng.random()))
+                log_qt = params.log_q[k, int(t)]
             birth_marks_mean_std(F, n, k, t, p, buf, mean, std)
             prop[m, 0] = t
             lg = 0.0
@@ -119,7 +222,7 @@ def _inner_step(params, F, n, k, ceil_h, ceil_a, cur, m, ll, lp, b, ctx, prop, b
                 lg += _normal_logpdf(prop[m, 1 + c], mean[c], std[c])
             mm = m + 1
             # q(birth) = q_k(t) g(m | parents); q(reverse death) = 1 / (m + 1)
-            lr = -math.log(m + 1) - params.log_q[k, int(t)] - lg
+            lr = -math.log(m + 1) - log_qt - lg
         else:
             if m == 0:
                 return m, ll, lp
@@ -129,12 +232,17 @@ def _inner_step(params, F, n, k, ceil_h, ceil_a, cur, m, ll, lp, b, ctx, prop, b
             lg = 0.0
             for c in range(3):
                 lg += _normal_logpdf(cur[i, 1 + c], mean[c], std[c])
-            lr = math.log(m) + params.log_q[k, int(t)] + lg
             mm = 0
             for j in range(m):
                 if j != i:
                     prop[mm] = cur[j]
                     mm += 1
+            if params.guided:  # the reverse birth's distribution, at the state after death
+                _state_log_q(params, d, k, prop, mm, ceil_h, ceil_a, p, phys, model, work, lq)
+                log_qt = lq[int(t)]
+            else:
+                log_qt = params.log_q[k, int(t)]
+            lr = math.log(m) + log_qt + lg
     elif u < 0.6:  # range shift of one facet (symmetric)
         if m == 0:
             return m, ll, lp
@@ -199,6 +307,7 @@ def tempered_wedge_kernel(params, F, n, scalars, ctx, rng, scratch):
         np.empty((K + 1, 4)),
         np.empty(T),
         np.empty(T + WORK_PER_FACET * (K + 1) + STRIP_SCRATCH),
+        np.empty(p.num_cells),
     )
     cur = scratch.out
     prop = np.empty((K + 1, 4))
@@ -264,6 +373,8 @@ class TemperedWedge(KernelMove):
         shift_std_cells: float = 5.0,
         mark_step: float = 0.3,
         flip_probability: float = 0.1,
+        guided: bool = False,
+        floor: float = 0.05,
     ) -> None:
         if posterior.likelihood != "gaussian":
             raise ErtiError(
@@ -280,6 +391,9 @@ class TemperedWedge(KernelMove):
             float(flip_probability),
             cdf,
             log_q,
+            bool(guided),
+            float(floor),
+            bin_of_cell(posterior.data),
         )
 
     @classmethod
@@ -295,4 +409,6 @@ class TemperedWedge(KernelMove):
             shift_std_cells=settings.tempered_wedge_shift_std_m / posterior.data.range_step_m,
             mark_step=settings.mark_step_std,
             flip_probability=settings.mark_flip_probability,
+            guided=settings.tempered_wedge_guided,
+            floor=settings.candidate_floor,
         )
