@@ -13,6 +13,9 @@ only to second order in the shift).
     .venv/bin/python studies/time_origin.py [FILES] [--offsets-ps -300,-150,0,150,300]
         [--seeds 0,1] [--survey]
 
+With ``--survey`` it also prints the staircase's range errors against its survey, wedge by
+wedge with their azimuths: the pattern a displaced detection point would leave.
+
 (about 3 minutes for the six 30 s files at the default offsets and seeds, 2 cores.)
 """
 
@@ -49,6 +52,53 @@ def survey_error_m(result) -> float:
     return float(np.median([got[k] - v for k, v in near.items() if k in got]))
 
 
+def survey_errors_by_azimuth(result) -> list[tuple[int, float, float]]:
+    """``(wedge, bisector azimuth (deg), nearest facet - nearest surveyed surface (m))``
+    for the staircase's surveyed wedges whose nearest facet is that surface (within 15 cm).
+
+    A detection point displaced by ``p`` from the edge's base would shorten every hidden
+    path by ``p . x_hat`` and so offset a wedge's ranges by ``-p . b_k / 2`` (``b_k`` its
+    bisector's unit vector): a cosine in azimuth, the same on every surface. The errors by
+    azimuth show whether the survey asks for one.
+    """
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from real_data import _nearest_m, _surveyed_nearest  # studies/real_data.py
+
+    from erti.simulate import load_scene_file
+
+    truth = load_scene_file(DATA / "truth" / "staircase.yaml")
+    truth = truth[0] if isinstance(truth, tuple) else truth
+    near, got = _surveyed_nearest(truth, result), _nearest_m(result)
+    az = {w.index: 0.5 * (w.theta_min_rad + w.theta_max_rad) for w in result.wedges}
+    return [
+        (k, float(np.degrees(az[k])), got[k] - v)
+        for k, v in sorted(near.items())
+        if k in got and abs(got[k] - v) <= 0.15
+    ]
+
+
+def _print_by_azimuth(label: str, rows) -> None:
+    """The errors by wedge, and their least-squares fit ``c0 + a cos(az) + b sin(az)``
+    (a detection point at ``p = (-2a, -2b)`` with a constant range offset ``c0``), with
+    standard errors from the residuals."""
+    cells = " ".join(f"w{k}:{a:.0f}deg:{100 * e:+.1f}" for k, a, e in rows)
+    print(f"{label} survey error by wedge (azimuth, cm): {cells}")
+    az = np.radians([a for _, a, _ in rows])
+    err = np.array([e for _, _, e in rows])
+    A = np.column_stack([np.ones_like(az), np.cos(az), np.sin(az)])
+    coef, *_ = np.linalg.lstsq(A, err, rcond=None)
+    resid = err - A @ coef
+    se = np.sqrt(resid @ resid / (len(err) - 3) * np.diag(np.linalg.inv(A.T @ A)))
+    print(
+        f"{label} fit c0 + a cos + b sin (cm): c0 {100 * coef[0]:+.1f} +- {100 * se[0]:.1f}, "
+        f"a {100 * coef[1]:+.1f} +- {100 * se[1]:.1f}, b {100 * coef[2]:+.1f} +- "
+        f"{100 * se[2]:.1f}; rms residual {100 * np.sqrt(np.mean(resid**2)):.1f} cm "
+        f"(error sd {100 * err.std():.1f} cm)"
+    )
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", help="file stems (default: the six 30 s files)")
@@ -76,6 +126,9 @@ def main(argv=None) -> None:
                 ceil.append(res.ceiling.height_m)
                 if args.survey and stem.startswith("staircase"):
                     err.append(survey_error_m(res))
+                    _print_by_azimuth(
+                        f"{stem} origin {dt:+.0f} ps seed {seed}", survey_errors_by_azimuth(res)
+                    )
             table[stem, dt] = (chi, ceil)
             print(
                 f"{stem:20s} origin {dt:+6.0f} ps: chi2/dof "
@@ -98,6 +151,7 @@ def main(argv=None) -> None:
 
         ref = read_reference_reconstruction(DATA / "reference_out_staircase_30s.mat")
         print(f"the authors' staircase_30s: survey error {100 * survey_error_m(ref):+.1f} cm")
+        _print_by_azimuth("the authors' staircase_30s", survey_errors_by_azimuth(ref))
     print()
     print("ceiling height (m), mean over seeds:")
     for stem in stems:
