@@ -3,7 +3,7 @@
 The chains' modes are often a single wedge's alternatives that no single move connects:
 a wall 20-30 cm nearer together with a short black facet in front of it, say, which
 the other chain's state would gain 20-100 in log posterior by taking but can reach only
-through states far worse than both (docs/inference.md, section 8.6). This move heats
+through states far worse than both (docs/inference.md, section 8.5). This move heats
 *one wedge's* likelihood, lets that wedge's facets wander at the higher temperatures,
 cools it again, and proposes where it ends.
 
@@ -32,7 +32,12 @@ replica exchange over the whole likelihood needed tens of rungs (section 8.1).
 The sampler accepts with ``d_prior + beta_0 d_lik + log_ratio``; the kernel returns
 ``log_ratio = log A - d_prior - beta_0 d_lik`` so that the two agree. Its inner steps
 evaluate the Gaussian likelihood, so the move runs only with ``likelihood:
-gaussian``.
+gaussian``. With ``guided`` the inner births draw their range from where the wedge's
+residual rises (:func:`onset_log_q`), evaluated for the reverse death at the state
+after it.
+
+Measured on the 2020 files it is accepted ~30 % of the time but does not make the
+chains agree (docs/inference.md, section 8.5), so its default weight is 0.
 """
 
 from __future__ import annotations
@@ -74,6 +79,13 @@ class TemperedWedgeParams(NamedTuple):
         Cumulative birth-range distribution of each wedge (the birth move's).
     log_q : ndarray of shape (L, G)
         Its log probabilities.
+    guided : bool
+        Inner births draw their range cell from :func:`onset_log_q` of the current
+        state instead of ``cdf``.
+    floor : float
+        The uniform part of that distribution.
+    bin_of_cell : ndarray of shape (G,), int64
+        :func:`bin_of_cell` of the level.
     """
 
     ladder: np.ndarray
@@ -83,9 +95,9 @@ class TemperedWedgeParams(NamedTuple):
     flip_probability: float
     cdf: np.ndarray
     log_q: np.ndarray
-    guided: bool = False
-    floor: float = 0.05
-    bin_of_cell: np.ndarray = np.zeros(0, np.int64)
+    guided: bool
+    floor: float
+    bin_of_cell: np.ndarray
 
 
 @numba.njit(cache=True)
