@@ -383,6 +383,7 @@ def test_unknown_preset(box_file, tmp_path):
         ("tempered_wedge_steps: 0\n", "tempered_wedge_steps"),
         ("tempered_wedge_max_temperature: 1\n", "tempered_wedge_max_temperature"),
         ("tempered_wedge_shift_std_m: -0.1\n", "tempered_wedge_shift_std_m"),
+        ("likelihood: skellam\nmove_weights: {tempered_wedge: 0.1}\n", "tempered_wedge"),
         ("chains: 65\n", "chains"),
         ("chains: -1\n", "chains"),
     ],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import signal
 import sys
 import threading
@@ -103,8 +104,20 @@ class _Terminated(Exception):
     """SIGTERM arrived (raised by the handler, so that ``finally`` blocks run)."""
 
 
-def _raise_terminated(signum, frame) -> None:
-    raise _Terminated
+def _terminated_handler(owner_pid: int):
+    """SIGTERM handler: raise :class:`_Terminated` in the process that installed it.
+
+    A chain worker forked while the handler is installed inherits it until it resets
+    SIGTERM itself; terminated before that (when another worker failed at once, say), it
+    ends quietly instead of printing the parent's exception.
+    """
+
+    def handler(signum, frame) -> None:
+        if os.getpid() != owner_pid:
+            os._exit(128 + signum)
+        raise _Terminated
+
+    return handler
 
 
 def run(args: argparse.Namespace) -> int:
@@ -115,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     and leave every output as it was: results are written only at the end, atomically.
     """
     in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
+    previous = signal.signal(signal.SIGTERM, _terminated_handler(os.getpid())) if in_main else None
     try:
         return _run(args)
     except _Terminated:

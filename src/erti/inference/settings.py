@@ -472,6 +472,11 @@ class ReconstructionSettings:
                 )
         if sum(self.move_weights.values()) <= 0:
             raise ErtiError(f"{source}: move_weights must not all be zero")
+        if self.move_weights.get("tempered_wedge", 0) > 0 and self.likelihood != "gaussian":
+            raise ErtiError(
+                f"{source}: move_weights.tempered_wedge needs likelihood: gaussian (its inner "
+                f"steps evaluate it), got {short_repr(self.likelihood)}"
+            )
 
     def replace(self, **changes: Any) -> ReconstructionSettings:
         """A copy with some fields changed (validated)."""
