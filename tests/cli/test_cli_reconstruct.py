@@ -10,6 +10,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -527,3 +528,29 @@ def test_dataset_name_gives_a_plain_default_output_name(data_dir, tmp_path, monk
     )
     assert rc == 0, err
     assert [p.name for p in tmp_path.iterdir()] == ["staircase_10s.erti.json"]
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_sigterm_handler_ends_a_forked_child_quietly(tmp_path):
+    """The command's SIGTERM handler raises only in the process that installed it: a
+    chain worker forked with it and terminated before resetting SIGTERM (when another
+    worker failed at once) exits 143 without a traceback of the parent's exception."""
+    script = tmp_path / "child.py"
+    script.write_text(
+        "import multiprocessing as mp, os, signal, sys, time\n"
+        "from erti.cli.reconstruct import _terminated_handler\n"
+        "def sleep():\n"
+        "    time.sleep(30)\n"
+        "if __name__ == '__main__':\n"
+        "    signal.signal(signal.SIGTERM, _terminated_handler(os.getpid()))\n"
+        "    p = mp.get_context('fork').Process(target=sleep)\n"
+        "    p.start()\n"
+        "    time.sleep(0.5)\n"
+        "    p.terminate()\n"
+        "    p.join(10)\n"
+        "    print(p.exitcode)\n"
+    )
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "143"
+    assert "Traceback" not in res.stderr, res.stderr
