@@ -28,12 +28,13 @@ from tiny_model import (
     ancestral_marks,
     default_moves,
     exact_configurations,
+    tempered_wedge,
     tiny_posterior,
     tiny_posterior_with_data,
 )
 
 from erti.forward import hidden_facets
-from erti.inference.moves import BirthDeath, Relocate, TemperedWedge, Turn
+from erti.inference.moves import BirthDeath, Relocate, Turn
 from erti.inference.posterior import Posterior
 from erti.inference.sampler import run_chain
 
@@ -333,9 +334,7 @@ def test_sampler_with_the_tempered_wedge_move_recovers_the_prior(visible_referen
         )
     moves, weights = default_moves(post, tempered=True)
     if guided:
-        moves[-1] = TemperedWedge(
-            post, rungs=3, max_temperature=8.0, steps=1, shift_std_cells=2.0, guided=True
-        )
+        moves[-1] = tempered_wedge(post, guided=True)
     weights[-1] = 0.6  # enough tempered transitions to matter
     res = _run(moves, weights, compiled=True, post=post)
     assert res.acceptance["tempered"][0] > 1000

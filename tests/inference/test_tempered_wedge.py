@@ -13,11 +13,9 @@ factors dropped), must be caught by the same comparison.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
-from tiny_model import default_moves, tiny_posterior_with_data
+from tiny_model import chains_z, default_moves, tempered_wedge, tiny_posterior_with_data
 
 from erti.errors import ErtiError
 from erti.inference.moves import Move, TemperedWedge
@@ -27,12 +25,6 @@ from erti.inference.sampler import run_chain
 NUM_MOVES = 120_000
 THIN = 20
 Z_LIMIT = 4.5
-
-
-def _batch(x: np.ndarray, batches: int = 30) -> tuple[float, float]:
-    x = np.asarray(x, float)
-    b = x[: len(x) // batches * batches].reshape(batches, -1).mean(axis=1)
-    return float(b.mean()), float(b.std(ddof=1) / math.sqrt(batches))
 
 
 def _features(res) -> dict[str, np.ndarray]:
@@ -52,18 +44,11 @@ def _features(res) -> dict[str, np.ndarray]:
 
 
 def _z(a, b) -> dict[str, float]:
-    fa, fb = _features(a), _features(b)
-    out = {}
-    for key in fa:
-        (ma, sa), (mb, sb) = _batch(fa[key]), _batch(fb[key])
-        out[key] = abs(ma - mb) / max(math.hypot(sa, sb), 1e-12)
-    return out
+    return chains_z(a, b, _features)
 
 
 def _tt(post, guided: bool = False) -> TemperedWedge:
-    return TemperedWedge(
-        post, rungs=3, max_temperature=20.0, steps=2, shift_std_cells=2.0, guided=guided
-    )
+    return tempered_wedge(post, max_temperature=20.0, steps=2, guided=guided)
 
 
 class _PathEndAlwaysTaken(Move):
@@ -141,7 +126,7 @@ def test_needs_the_gaussian_likelihood():
     post = tiny_posterior_with_data()
     post.likelihood = "skellam"
     with pytest.raises(ErtiError, match="tempered_wedge needs likelihood: gaussian"):
-        TemperedWedge(post)
+        tempered_wedge(post)
 
 
 def test_onset_distribution_against_a_direct_computation():
@@ -154,19 +139,20 @@ def test_onset_distribution_against_a_direct_computation():
     y = np.zeros(T)
     y[19:] = 3.0  # unexplained light starting at bin 19 (which holds a cell)
     d = d._replace(y=np.tile(y, (d.y.shape[0], 1)), inv_var=np.ones_like(d.y))
-    cells = bin_of_cell(d)
+    cells, per_bin = bin_of_cell(d)
     # a facet at the cell's range starts returning light at 2 r / c: its bin, here
     r = d.min_range_m + d.range_step_m * np.arange(G)
     expected_bins = np.floor((2 * r / 299_792_458.0 - d.first_bin_s) / d.bin_width_s)
     expected_bins[(expected_bins < 0) | (expected_bins >= T)] = -1
     np.testing.assert_array_equal(cells, expected_bins)
-    lq = onset_log_q(d, 1, model, 0.05, cells, np.empty(G))
+    lq = onset_log_q(d, 1, model, 0.05, cells, per_bin, np.empty(G))
     z = y.copy()
     o = np.array(
         [(z[b : b + 3].sum() - z[max(b - 3, 0) : b].sum()) / np.sqrt(6.0) for b in range(T)]
     )
     s2 = np.maximum(o, 0.0) ** 2
     n_b = np.bincount(cells[cells >= 0], minlength=T).astype(float)
+    np.testing.assert_array_equal(per_bin, n_b)
     held = n_b > 0
     q = np.full(G, 0.05 / G)
     inside = cells >= 0

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from tiny_model import default_moves, tiny_posterior_with_data
+from tiny_model import chains_z, default_moves, tiny_posterior_with_data
 
 from erti.inference.sampler import run_chain
 from erti.inference.tempering import geometric_ladder, run_tempered
@@ -24,24 +24,13 @@ THIN = 20
 Z_LIMIT = 4.5
 
 
-def _batch(x: np.ndarray, batches: int = 30) -> tuple[float, float]:
-    x = np.asarray(x, float)
-    b = x[: len(x) // batches * batches].reshape(batches, -1).mean(axis=1)
-    return float(b.mean()), float(b.std(ddof=1) / math.sqrt(batches))
-
-
 def _features(res) -> dict[str, np.ndarray]:
     occupied1 = np.array([np.any(idx == 1) for idx, _ in res.samples], float)
     return {"num_facets": res.trace_num_facets.astype(float), "wedge1_occupied": occupied1}
 
 
 def _z(a, b) -> dict[str, float]:
-    fa, fb = _features(a), _features(b)
-    out = {}
-    for key in fa:
-        (ma, sa), (mb, sb) = _batch(fa[key]), _batch(fb[key])
-        out[key] = abs(ma - mb) / max(math.hypot(sa, sb), 1e-12)
-    return out
+    return chains_z(a, b, _features)
 
 
 @pytest.fixture(scope="module")

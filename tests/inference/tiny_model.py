@@ -99,11 +99,44 @@ def default_moves(post: Posterior, *, tempered: bool = False):
         [0.25, 0.2, 0.2, 0.3, 0.05, 0.05, 0.15, 0.15, 0.15],
     )
     if tempered:
-        moves.append(
-            TemperedWedge(post, rungs=3, max_temperature=8.0, steps=1, shift_std_cells=2.0)
-        )
+        moves.append(tempered_wedge(post))
         weights.append(0.1)
     return moves, weights
+
+
+def tempered_wedge(
+    post: Posterior, *, max_temperature: float = 8.0, steps: int = 1, guided: bool = False
+) -> TemperedWedge:
+    """The tempered wedge move with the tiny model's test parameters (3 rungs)."""
+    return TemperedWedge(
+        post,
+        rungs=3,
+        max_temperature=max_temperature,
+        steps=steps,
+        shift_std_cells=2.0,
+        mark_step=0.3,
+        flip_probability=0.1,
+        guided=guided,
+        floor=0.05,
+    )
+
+
+def batch_mean(x: np.ndarray, batches: int = 30) -> tuple[float, float]:
+    """Mean of ``x`` and its standard error by batch means."""
+    x = np.asarray(x, float)
+    b = x[: len(x) // batches * batches].reshape(batches, -1).mean(axis=1)
+    return float(b.mean()), float(b.std(ddof=1) / math.sqrt(batches))
+
+
+def chains_z(a, b, features) -> dict[str, float]:
+    """|difference| / standard error of each feature's mean between the chains ``a`` and
+    ``b``; ``features(result)`` gives the per-record feature arrays by name."""
+    fa, fb = features(a), features(b)
+    out = {}
+    for key in fa:
+        (ma, sa), (mb, sb) = batch_mean(fa[key]), batch_mean(fb[key])
+        out[key] = abs(ma - mb) / max(math.hypot(sa, sb), 1e-12)
+    return out
 
 
 def wedge_subsets() -> list[tuple[int, ...]]:

@@ -281,6 +281,31 @@ def _nuisance_and_tail_gain(
 
 
 @numba.njit(cache=True)
+def wedge_model_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, work):
+    """Wedge ``k``'s unit-gain model (facets and ceiling, blurred) into ``model`` (compiled).
+
+    The counterpart of :func:`wedge_loglik_compiled` for code that needs the model itself
+    (:mod:`erti.inference.moves.tempered_wedge`); same arguments.
+    """
+    _wedge_model(
+        rows,
+        nk,
+        ceil_h,
+        ceil_a,
+        d.model_half_angle_rad[k],
+        d.first_bin_s,
+        d.bin_width_s,
+        d.irf,
+        d.min_range_m,
+        d.range_step_m,
+        phi_max,
+        phys,
+        model,
+        work,
+    )
+
+
+@numba.njit(cache=True)
 def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, work):
     """Gaussian log-likelihood of wedge ``k`` of the level data ``d`` (compiled).
 

@@ -128,7 +128,8 @@ class Walker:
         cum[-1] = 1.0
         self.move_cum = cum
         self.rng = rng
-        self.beta = float(inverse_temperature)
+        # the inverse temperature lives in the kernels' context (``beta`` reads it)
+        self.ctx = make_context(posterior, inverse_temperature)
         can = self.can_compile(posterior, self.moves)
         if compiled and not can:
             raise ValueError("these moves or this likelihood have no compiled loop")
@@ -148,7 +149,6 @@ class Walker:
         self.map_loglik, self.map_scalars = self.loglik.copy(), self.scalars.copy()
         self.map_scalars[3] = -np.inf
         L, K = self.F.shape[:2]
-        self.ctx = make_context(posterior, self.beta)
         self.scratch = make_scratch(L, K)
         self.work = make_loop_work(L, K, posterior.data.num_bins) if self.compiled else None
         self.move_params = tuple(getattr(m, "params", None) for m in self.moves)
@@ -163,14 +163,11 @@ class Walker:
     @property
     def beta(self) -> float:
         """Inverse temperature of the likelihood (1: the posterior); the moves see it too."""
-        return self._beta
+        return float(self.ctx.beta[0])
 
     @beta.setter
     def beta(self, value: float) -> None:
-        self._beta = float(value)
-        ctx = getattr(self, "ctx", None)
-        if ctx is not None:
-            ctx.beta[0] = self._beta
+        self.ctx.beta[0] = float(value)
 
     @staticmethod
     def can_compile(posterior: Posterior, moves: Sequence[Move]) -> bool:

@@ -372,14 +372,8 @@ class ReconstructionSettings:
         integer("tempering_swap_every", 1, MAX_ITERATIONS)
         integer("tempered_wedge_rungs", 1, 100)
         integer("tempered_wedge_steps", 1, 1000)
-        need(
-            isinstance(self.tempered_wedge_max_temperature, (int, float))
-            and not isinstance(self.tempered_wedge_max_temperature, bool)
-            and math.isfinite(self.tempered_wedge_max_temperature)
-            and self.tempered_wedge_max_temperature > 1,
-            "tempered_wedge_max_temperature",
-            "a finite number > 1",
-        )
+        number("tempered_wedge_max_temperature")
+        need(self.tempered_wedge_max_temperature > 1, "tempered_wedge_max_temperature", "> 1")
         need(
             isinstance(self.anneal_temperature, (int, float))
             and not isinstance(self.anneal_temperature, bool)

@@ -54,7 +54,7 @@ from erti.forward.kernels import STRIP_SCRATCH, WORK_PER_FACET
 from erti.inference.moves._kernels import birth_marks_mean_std, draw_cell
 from erti.inference.moves.base import NOT_APPLICABLE, KernelMove
 from erti.inference.moves.birth_death import candidate_distribution
-from erti.inference.posterior import _wedge_model, wedge_loglik_visible
+from erti.inference.posterior import wedge_loglik_visible, wedge_model_compiled
 from erti.inference.prior import _local, _normal_logpdf
 
 __all__ = ["TemperedWedge", "TemperedWedgeParams", "tempered_ladder"]
@@ -85,6 +85,7 @@ class TemperedWedgeParams(NamedTuple):
     floor : float
         The uniform part of that distribution.
     bin_of_cell : ndarray of shape (G,), int64
+    cells_per_bin : ndarray of shape (T,)
         :func:`bin_of_cell` of the level.
     """
 
@@ -98,10 +99,11 @@ class TemperedWedgeParams(NamedTuple):
     guided: bool
     floor: float
     bin_of_cell: np.ndarray
+    cells_per_bin: np.ndarray
 
 
 @numba.njit(cache=True)
-def onset_log_q(d, k, model, floor, bin_of_cell, out):
+def onset_log_q(d, k, model, floor, bin_of_cell, cells_per_bin, out):
     """Log birth-range distribution over the cells from where wedge ``k``'s residual rises.
 
     ``z = (y - gain model) sqrt(w)`` (the residual of the state whose unit-gain model is
@@ -110,7 +112,8 @@ def onset_log_q(d, k, model, floor, bin_of_cell, out):
     floor) max(0, o_b)^2 / (S n_b)`` with ``b`` the cell's bin, ``n_b`` the number of
     cells in it and ``S = sum_b max(0, o_b)^2`` over the bins holding cells. A facet at
     range ``r`` starts returning light at its bin, so light the state does not explain
-    draws births to where it starts. Writes ``log q`` into ``out`` (G,).
+    draws births to where it starts. ``bin_of_cell`` and ``cells_per_bin`` (``n_b``) are
+    :func:`bin_of_cell`'s. Writes ``log q`` into ``out`` (G,).
     """
     y, w = d.y[k], d.inv_var[k]
     T = y.shape[0]
@@ -128,11 +131,7 @@ def onset_log_q(d, k, model, floor, bin_of_cell, out):
                 acc -= z[b - 1 - j]
         o = acc / math.sqrt(6.0)
         s[b] = o * o if o > 0.0 else 0.0
-    cells = np.zeros(T)
-    for t in range(G):
-        b = bin_of_cell[t]
-        if b >= 0:
-            cells[b] += 1.0
+    cells = cells_per_bin
     total = 0.0
     for b in range(T):
         if cells[b] > 0:
@@ -148,16 +147,24 @@ def onset_log_q(d, k, model, floor, bin_of_cell, out):
     return out
 
 
-def bin_of_cell(d) -> np.ndarray:
-    """ndarray (G,) int64: the analysis bin where light from each range cell starts, or -1.
+def bin_of_cell(d) -> tuple[np.ndarray, np.ndarray]:
+    """The analysis bin where light from each range cell starts, and the cells per bin.
 
     A facet at range ``r`` first returns light at time ``2 r / c``
     (docs/model.md), in bin ``floor((2 r / c - first_bin_s) / bin_width_s)``.
+
+    Returns
+    -------
+    bins : ndarray of shape (G,), int64
+        Each cell's bin, or -1 outside the time axis.
+    cells_per_bin : ndarray of shape (T,)
+        The number of cells in each bin (float).
     """
     r = d.min_range_m + d.range_step_m * np.arange(d.num_cells)
     b = np.floor((2.0 * r / SPEED_OF_LIGHT_M_PER_S - d.first_bin_s) / d.bin_width_s)
-    b = np.where((b >= 0) & (b < d.y.shape[1]), b, -1)
-    return np.ascontiguousarray(b.astype(np.int64))
+    b = np.where((b >= 0) & (b < d.y.shape[1]), b, -1).astype(np.int64)
+    counts = np.bincount(b[b >= 0], minlength=d.y.shape[1]).astype(float)
+    return np.ascontiguousarray(b), np.ascontiguousarray(counts)
 
 
 def tempered_ladder(rungs: int, max_temperature: float) -> np.ndarray:
@@ -169,23 +176,8 @@ def tempered_ladder(rungs: int, max_temperature: float) -> np.ndarray:
 @numba.njit(cache=True)
 def _state_log_q(params, d, k, rows, m, ceil_h, ceil_a, p, phys, model, work, lq):
     """:func:`onset_log_q` of the state whose wedge ``k`` holds ``rows[:m]``."""
-    _wedge_model(
-        rows,
-        m,
-        ceil_h,
-        ceil_a,
-        d.model_half_angle_rad[k],
-        d.first_bin_s,
-        d.bin_width_s,
-        d.irf,
-        d.min_range_m,
-        d.range_step_m,
-        p.orientation_max_rad,
-        phys,
-        model,
-        work,
-    )
-    onset_log_q(d, k, model, params.floor, params.bin_of_cell, lq)
+    wedge_model_compiled(d, k, rows, m, ceil_h, ceil_a, p.orientation_max_rad, phys, model, work)
+    onset_log_q(d, k, model, params.floor, params.bin_of_cell, params.cells_per_bin, lq)
 
 
 @numba.njit(cache=True)
@@ -379,15 +371,17 @@ class TemperedWedge(KernelMove):
         self,
         posterior,
         *,
-        rungs: int = 8,
-        max_temperature: float = 30.0,
-        steps: int = 2,
-        shift_std_cells: float = 5.0,
-        mark_step: float = 0.3,
-        flip_probability: float = 0.1,
-        guided: bool = False,
-        floor: float = 0.05,
+        rungs: int,
+        max_temperature: float,
+        steps: int,
+        shift_std_cells: float,
+        mark_step: float,
+        flip_probability: float,
+        guided: bool,
+        floor: float,
     ) -> None:
+        """The move with its parameters (their defaults are the settings', see
+        :meth:`from_settings`)."""
         if posterior.likelihood != "gaussian":
             raise ErtiError(
                 "move_weights.tempered_wedge needs likelihood: gaussian "
@@ -405,7 +399,7 @@ class TemperedWedge(KernelMove):
             log_q,
             bool(guided),
             float(floor),
-            bin_of_cell(posterior.data),
+            *bin_of_cell(posterior.data),
         )
 
     @classmethod
