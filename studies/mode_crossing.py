@@ -10,7 +10,8 @@
    is a configuration the chain lacks and would prefer; one that loses both ways is tied
    to its neighbours or the ceiling.
 2. **Crossings** (``--wedge K --range-m R``). From each chain's final state, runs
-   ``--proposals`` tempered wedge proposals (:mod:`erti.inference.moves.tempered_wedge`)
+   ``--proposals`` tempered wedge proposals (:mod:`erti.inference.moves.tempered_wedge`,
+   the default settings' steps with each of ``LADDERS``)
    and counts those of wedge ``K`` whose result holds a facet within 3 cm of ``R``, and
    their acceptance probability summed: how often a tempered transition creates (from
    the chain without it) or keeps (from the chain with it) that facet.
@@ -98,7 +99,7 @@ def swaps(post, a, b) -> None:
     print(f"wedges whose facets differ: {len(differ)}")
 
 
-def crossings(post, states, wedge: int, range_m: float, proposals: int, guided_too: bool):
+def crossings(post, settings, states, wedge: int, range_m: float, proposals: int, guided_too: bool):
     """Print, per chain and ladder, how often a tempered transition of ``wedge`` holds a
     facet within 3 cm of ``range_m``."""
     g = post.grid
@@ -106,15 +107,13 @@ def crossings(post, states, wedge: int, range_m: float, proposals: int, guided_t
         print(f"chain {c}, wedge {wedge}: {_describe(st.wedge_rows(wedge), g)}")
         for guided in (False, True) if guided_too else (False,):
             for rungs, tmax, steps in LADDERS:
-                tt = TemperedWedge(
-                    post,
-                    rungs=rungs,
-                    max_temperature=tmax,
-                    steps=steps,
-                    shift_std_cells=0.1 / g.range_step_m,
-                    mark_step=0.15,
-                    guided=guided,
+                ladder = settings.replace(
+                    tempered_wedge_rungs=rungs,
+                    tempered_wedge_max_temperature=tmax,
+                    tempered_wedge_steps=steps,
+                    tempered_wedge_guided=guided,
                 )
+                tt = TemperedWedge.from_settings(post, ladder)
                 rng = np.random.default_rng(1)
                 n = hits = 0
                 acc_hits = acc = 0.0
@@ -155,18 +154,25 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if (args.wedge is None) != (args.range_m is None):
         ap.error("--wedge and --range-m go together")
+    if args.seed < 0:
+        ap.error("--seed must be >= 0")
+    if args.proposals < 1:
+        ap.error("--proposals must be >= 1")
+    if args.range_m is not None and not (math.isfinite(args.range_m) and args.range_m > 0):
+        ap.error("--range-m must be a positive number of metres")
     s = preset_settings("default")
     prep = prepare_levels(read_measurement(DATA / f"{args.file}.mat"), s)
-    outs = run_chains(ChainJob(s, prep.levels), args.seed, num_chains=2)
     data, _ = prep.levels[-1]
-    post = build_posterior(data, s)
     if args.wedge is not None and not 0 <= args.wedge < data.num_wedges:
         ap.error(f"--wedge must be in 0..{data.num_wedges - 1}")
+    outs = run_chains(ChainJob(s, prep.levels), args.seed, num_chains=2)
+    post = build_posterior(data, s)
     counts(post, [o.levels[-1] for o in outs])
     swaps(post, *(o.levels[-1].map_state for o in outs))
     if args.wedge is not None:
         crossings(
             post,
+            s,
             [o.levels[-1].final for o in outs],
             args.wedge,
             args.range_m,

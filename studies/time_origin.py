@@ -26,6 +26,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from _cli import run_study, seed_list  # studies/_cli.py
 
 from erti.inference.run import reconstruct
 from erti.inference.settings import preset_settings
@@ -36,9 +37,10 @@ DATA = Path(os.environ.get("ERTI_DATA", REPO_ROOT.parent / "shared" / "data" / "
 SCENES = ("empty_room", "big_empty_room", "board", "mannequin", "mannequins", "staircase")
 
 
-def survey_error_m(result) -> float:
-    """Median over the staircase's surveyed wedges of (nearest facet - nearest surveyed
-    surface), m (the wedges and truth of docs/results.md; drawn foam partitions left out)."""
+def _survey_pairs(result) -> list[tuple[int, float, float]]:
+    """``(wedge, nearest surveyed surface (m), nearest facet (m))`` for the staircase's
+    surveyed wedges with a facet (the wedges and truth of docs/results.md; drawn foam
+    partitions left out)."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -49,7 +51,13 @@ def survey_error_m(result) -> float:
     truth = load_scene_file(DATA / "truth" / "staircase.yaml")
     truth = truth[0] if isinstance(truth, tuple) else truth
     near, got = _surveyed_nearest(truth, result), _nearest_m(result)
-    return float(np.median([got[k] - v for k, v in near.items() if k in got]))
+    return [(k, v, got[k]) for k, v in sorted(near.items()) if k in got]
+
+
+def survey_error_m(result) -> float:
+    """Median over the staircase's surveyed wedges of (nearest facet - nearest surveyed
+    surface), m."""
+    return float(np.median([got - near for _, near, got in _survey_pairs(result)]))
 
 
 def survey_errors_by_azimuth(result) -> list[tuple[int, float, float]]:
@@ -61,21 +69,11 @@ def survey_errors_by_azimuth(result) -> list[tuple[int, float, float]]:
     bisector's unit vector): a cosine in azimuth, the same on every surface. The errors by
     azimuth show whether the survey asks for one.
     """
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from real_data import _nearest_m, _surveyed_nearest  # studies/real_data.py
-
-    from erti.simulate import load_scene_file
-
-    truth = load_scene_file(DATA / "truth" / "staircase.yaml")
-    truth = truth[0] if isinstance(truth, tuple) else truth
-    near, got = _surveyed_nearest(truth, result), _nearest_m(result)
     az = {w.index: 0.5 * (w.theta_min_rad + w.theta_max_rad) for w in result.wedges}
     return [
-        (k, float(np.degrees(az[k])), got[k] - v)
-        for k, v in sorted(near.items())
-        if k in got and abs(got[k] - v) <= 0.15
+        (k, float(np.degrees(az[k])), got - near)
+        for k, near, got in _survey_pairs(result)
+        if abs(got - near) <= 0.15
     ]
 
 
@@ -103,7 +101,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", help="file stems (default: the six 30 s files)")
     ap.add_argument("--offsets-ps", default="-300,-150,0,150,300")
-    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--seeds", type=seed_list, default=[0, 1])
     ap.add_argument(
         "--survey",
         action="store_true",
@@ -112,8 +110,16 @@ def main(argv=None) -> None:
     )
     args = ap.parse_args(argv)
     stems = args.files or [f"{s}_30s" for s in SCENES]
-    offsets = [float(x) for x in args.offsets_ps.split(",")]
-    seeds = [int(s) for s in args.seeds.split(",")]
+    try:
+        offsets = [float(x) for x in args.offsets_ps.split(",")]
+    except ValueError:
+        offsets = []
+    if not offsets or not all(np.isfinite(offsets)) or max(map(abs, offsets)) > 1e6:
+        ap.error(
+            "--offsets-ps: expected comma-separated offsets within +-1e6 ps, "
+            f"got {args.offsets_ps!r}"
+        )
+    seeds = args.seeds
     table = {}
     for stem in stems:
         meas = read_measurement(DATA / f"{stem}.mat")
@@ -163,4 +169,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_study(main)
