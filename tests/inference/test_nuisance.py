@@ -223,3 +223,87 @@ def test_samples_file_holds_the_normalised_residuals(tmp_path):
             beta = (float(np.sum(W * basis[k, 0] * (d.y[k] - m))) + mu[k, 0] / std[k, 0] ** 2) / A
             want = (d.y[k] - m - beta * basis[k, 0]) * np.sqrt(W)
             np.testing.assert_allclose(z[k], want, rtol=1e-5, atol=1e-5)
+
+
+# --- the relay band (docs/model.md, N.7) ------------------------------------------------
+def test_band_transient_matches_quadrature():
+    """Each bin of the band's transient equals the adaptive quadrature over the heights
+    whose range falls in the bin of ``d^2 z^2 / R^8 exp(-(e - e0)^2 / 2 w^2)``."""
+    from erti.inference.nuisance import band_transient
+
+    d, e0, w = 1.7, 20.0, 4.0
+    edges = np.arange(1.60, 2.60, 0.0096)
+    got = band_transient(d, edges, e0, w)
+
+    def f(z):
+        r2 = d * d + z * z
+        return (
+            d
+            * d
+            * z
+            * z
+            / r2**4
+            * math.exp(-0.5 * ((math.degrees(math.atan2(z, d)) - e0) / w) ** 2)
+        )
+
+    want = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        z_lo, z_hi = math.sqrt(max(lo * lo - d * d, 0.0)), math.sqrt(max(hi * hi - d * d, 0.0))
+        want.append(
+            integrate.quad(f, z_lo, z_hi, epsabs=0.0, epsrel=1e-10)[0] if z_hi > z_lo else 0.0
+        )
+    want = np.array(want)
+    assert np.abs(got - want).max() < 1e-5 * want.max()
+    assert got.sum() == pytest.approx(want.sum(), rel=1e-6)
+
+
+def test_relay_band_columns_start_at_the_first_wall():
+    """On a simulated empty room, each wedge whose first wall is nearer than 2.1 m gets
+    its band column at that wall: the onset estimate lies within -3.5 cm (the 5-bin
+    smoothing reaches two 64 ps bins ahead, and the 100 ps response spreads the first
+    light earlier) to +15 cm (the smoothed data must rise 5 sd above the level, late
+    where an oblique wall's first light is faint) of the wedge's first light in a
+    noise-free render, and the
+    column peaks where the band's elevation meets a wall there, ``R = d / cos(e0)``
+    (within 3 cm: the response's blur and the weight's slope across the band)."""
+    from erti.inference.init import prepare_level
+    from erti.render import render_wedges
+    from erti.simulate import load_scene, simulate
+
+    scene, acq = load_scene("empty_room")
+    meas = simulate(scene, acq, rng=3)
+    s = ReconstructionSettings(relay_band=True, relay_band_elevation_deg=18.0)
+    data, guess = prepare_level(meas, s)
+    j = guess.nuisance.names.index("relay_band")
+    onsets = np.array(guess.nuisance.estimates["relay_band"]["first_return_m"], dtype=float)
+    truth = render_wedges(scene, meas.wedge_edges_rad, 0.0, 1.0e-11, 3000)
+    first = 0.5 * 299792458.0 * 1.0e-11 * np.argmax(truth > 1e-6 * truth.max(), axis=1)
+    lit = (truth.max(axis=1) > 0) & (first < 2.1)
+    assert lit.sum() >= 12  # 15 of the 44 wedges
+    assert np.isfinite(onsets[lit]).all()
+    assert np.all(onsets[lit] - first[lit] >= -0.035)
+    assert np.all(onsets[lit] - first[lit] <= 0.15)
+    centres = (
+        data.first_bin_s * 0.5 * 299792458.0
+        + (np.arange(data.y.shape[1]) + 0.5) * 0.5 * 299792458.0 * data.bin_width_s
+    )
+    peaks = centres[np.argmax(data.nuis_basis[:, j, :], axis=1)]
+    want = onsets / math.cos(math.radians(18.0))
+    assert np.abs(peaks[lit] - want[lit]).max() < 0.03
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"relay_band": 1},
+        {"relay_band_elevation_deg": 90.0},
+        {"relay_band_elevation_deg": float("nan")},
+        {"relay_band_width_deg": 0.0},
+        {"relay_band_width_deg": 50.0},
+        {"relay_band_prior_std": -1.0},
+    ],
+)
+def test_relay_band_settings_are_validated(change):
+    key = next(iter(change))
+    with pytest.raises(ErtiError, match=f"settings: {key} must be"):
+        ReconstructionSettings(**change)

@@ -312,6 +312,7 @@ def prepare_level(
         pedestal=settings.pedestal,
         late_light=settings.late_light,
         visible_shift=settings.visible_shift,
+        relay_band=settings.relay_band_params,
     )
     nuis_fixed = np.einsum("lj,ljt->lt", nuis.prior_mean, nuis.basis)
     y_init = y - nuis_fixed

@@ -335,6 +335,87 @@ def _visible_shift(counts, gate, bin_width_s, irf):
     return (col, -trend, np.full(steps.size, std), est), None
 
 
+#: The first return of a wedge starts where its smoothed difference (5 bins) first exceeds
+#: the pre-hidden window's level by this many standard deviations.
+ONSET_SIGMAS = 5.0
+
+#: Height (m) up to which the relay band's plane is integrated (the band lies far below).
+BAND_PLANE_HEIGHT_M = 4.0
+
+
+def band_transient(
+    distance_m: float, edges_m: np.ndarray, elevation_deg: float, width_deg: float
+) -> np.ndarray:
+    """Light of a vertical plane facing the edge in a band of elevation, per range bin.
+
+    The single-bounce weight ``cos_s^2 (z/R)^2 / R^4 dz`` (eq. 3.1 of docs/simulator.md,
+    per unit width) of the plane at perpendicular distance ``d`` (its points at height
+    ``z``, ``R = sqrt(d^2 + z^2)``, ``cos_s = d / R``), times
+    ``exp(-(e - e0)^2 / 2 w^2)`` with ``e = atan(z / d)``, integrated over the heights
+    whose range falls in each bin of ``edges_m`` (shape (T + 1,), one-way range), up to
+    ``BAND_PLANE_HEIGHT_M``: the difference of its cumulative integral (trapezoids on
+    0.25 mm of height) at the bin edges' heights ``sqrt(edge^2 - d^2)``.
+
+    Returns
+    -------
+    ndarray of shape (T,)
+    """
+    d = float(distance_m)
+    z = np.linspace(0.0, BAND_PLANE_HEIGHT_M, int(BAND_PLANE_HEIGHT_M / 2.5e-4) + 1)
+    R2 = d * d + z * z
+    elev = np.degrees(np.arctan2(z, d))
+    # (d/R)^2 (z/R)^2 / R^4 = d^2 z^2 / R^8
+    f = d * d * z * z / (R2 * R2) ** 2 * np.exp(-0.5 * ((elev - elevation_deg) / width_deg) ** 2)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(z))])
+    z_edges = np.sqrt(np.clip(np.asarray(edges_m, dtype=float) ** 2 - d * d, 0.0, None))
+    return np.diff(np.interp(z_edges, z, cum))
+
+
+def _relay_band(y, inv_var, gate, centres_m, irf, elevation_deg, width_deg, prior_std, eff):
+    """Relay-band columns (docs/model.md, N.7): each wedge's first wall's light in a band
+    of elevation, and their prior.
+
+    Column ``k`` is :func:`band_transient` of a plane at the wedge's first-return range
+    ``d_k`` (where the smoothed difference first rises ``ONSET_SIGMAS`` above the
+    pre-hidden level), blurred by the IRF, times the gate efficiency, scaled so that its
+    peak equals the first return's peak above that level (in ``[d_k, d_k + 0.3 m]``):
+    the amplitude is the band's light relative to the return's peak. Prior
+    ``N(0, prior_std^2)``. A wedge without a first return gets a zero column.
+    """
+    L, T = y.shape
+    window = gate & (centres_m >= PRE_HIDDEN_WINDOW_M[0]) & (centres_m <= PRE_HIDDEN_WINDOW_M[1])
+    if window.sum() < 2:
+        return None, "relay band: the gate holds no bins in the pre-hidden window"
+    var_t = variances(inv_var)
+    dr = float(centres_m[1] - centres_m[0])
+    edges = np.concatenate([centres_m - dr / 2, [centres_m[-1] + dr / 2]])
+    cols = np.zeros((L, T))
+    onsets = np.full(L, np.nan)
+    for k in range(L):
+        smooth = np.convolve(y[k], np.ones(5) / 5, "same")
+        level = float(np.median(smooth[window]))
+        sd = math.sqrt(float(np.median(var_t[k][window])) / 5)
+        after = gate & (centres_m > PRE_HIDDEN_WINDOW_M[1]) & (smooth > level + ONSET_SIGMAS * sd)
+        if not after.any():
+            continue
+        d = float(centres_m[np.argmax(after)])
+        col = _smooth(band_transient(d, edges, elevation_deg, width_deg), irf) * eff
+        peak_win = gate & (centres_m >= d) & (centres_m <= d + 0.3)
+        peak = float(np.max(smooth[peak_win]) - level) if peak_win.any() else 0.0
+        if not (col.max() > 0 and peak > 0):
+            continue
+        cols[k] = col * (peak / col.max())
+        onsets[k] = d
+    if not np.isfinite(onsets).any():
+        return None, "relay band: no wedge has a first return"
+    est = {
+        "elevation_deg": elevation_deg,
+        "width_deg": width_deg,
+        "first_return_m": [None if not np.isfinite(x) else float(x) for x in onsets],
+    }
+    return (cols, np.zeros(L), np.full(L, prior_std), est), None
+
+
 def build_nuisance(
     counts: np.ndarray,
     y: np.ndarray,
@@ -347,6 +428,7 @@ def build_nuisance(
     pedestal: bool,
     late_light: bool,
     visible_shift: bool,
+    relay_band: tuple[float, float, float] | None = None,
 ) -> NuisanceBasis:
     """Estimate the enabled nuisance columns of one level from its data.
 
@@ -393,6 +475,10 @@ def build_nuisance(
     if late_light:
         out, note = _late_light(y, inv_var, gate, centres_m, fixed, irf)
         add("late_light", out) if out is not None else notes.append(note)
+    if relay_band is not None:
+        eff = gate_efficiency(counts, gate, centres_m)
+        out, note = _relay_band(y, inv_var, gate, centres_m, irf, *relay_band, eff)
+        add("relay_band", out) if out is not None else notes.append(note)
     J = len(cols)
     basis = np.zeros((L, J, T))
     for j, c in enumerate(cols):

@@ -125,6 +125,16 @@ class ReconstructionSettings:
         The kernel's decay length (m of range).
     interreflection_prior_std : float
         Prior std of the amplitude (prior mean 0: no later bounces).
+    relay_band : bool
+        Extra light in a narrow band of elevation seen from the edge's base, per wedge:
+        the first return's wall light weighted by a Gaussian in elevation (docs/model.md,
+        N.7), its amplitude marginalised analytically (prior mean 0). On by default:
+        chi^2/dof falls on all nine 2020 files compared (seeds 0-3) and the open side's
+        black shadow facets all but vanish (44 faint facets in 36 runs without, 3 with).
+    relay_band_elevation_deg, relay_band_width_deg : float
+        The band's centre (deg, in (0, 90)) and Gaussian width (deg, in (0, 45]).
+    relay_band_prior_std : float
+        Prior std of the amplitude (relative to the first return's peak).
 
     Prior (marked point process, docs/inference.md section 3)
     ------------------------------------------------------
@@ -246,6 +256,10 @@ class ReconstructionSettings:
     pedestal: bool = True
     late_light: bool = False
     visible_shift: bool = False
+    relay_band: bool = True
+    relay_band_elevation_deg: float = 18.0
+    relay_band_width_deg: float = 4.0
+    relay_band_prior_std: float = 1.0
     interreflection: bool = True
     interreflection_length_m: float = 1.5
     interreflection_prior_std: float = 0.5
@@ -385,12 +399,19 @@ class ReconstructionSettings:
         if number("anneal_fraction"):
             need(0 <= self.anneal_fraction <= 1, "anneal_fraction", "in [0, 1]")
         need(self.likelihood in ("gaussian", "skellam"), "likelihood", "'gaussian' or 'skellam'")
+        if number("relay_band_elevation_deg"):
+            need(
+                0 < self.relay_band_elevation_deg < 90, "relay_band_elevation_deg", "in (0, 90) deg"
+            )
+        if number("relay_band_width_deg"):
+            need(0 < self.relay_band_width_deg <= 45, "relay_band_width_deg", "in (0, 45] deg")
         for key in (
             "drop_corrupted_first_wedge",
             "pedestal",
             "late_light",
             "visible_shift",
             "interreflection",
+            "relay_band",
             "visible_facets_only",
             "tempered_wedge_guided",
         ):
@@ -420,6 +441,7 @@ class ReconstructionSettings:
             "max_mean_loglik_loss",
             "interreflection_length_m",
             "interreflection_prior_std",
+            "relay_band_prior_std",
         ):
             value = getattr(self, key)
             need(
@@ -471,6 +493,13 @@ class ReconstructionSettings:
                 f"{source}: move_weights.tempered_wedge needs likelihood: gaussian (its inner "
                 f"steps evaluate it), got {short_repr(self.likelihood)}"
             )
+
+    @property
+    def relay_band_params(self) -> tuple[float, float, float] | None:
+        """``(elevation_deg, width_deg, prior_std)`` of the relay band, or None if off."""
+        if not self.relay_band:
+            return None
+        return (self.relay_band_elevation_deg, self.relay_band_width_deg, self.relay_band_prior_std)
 
     def replace(self, **changes: Any) -> ReconstructionSettings:
         """A copy with some fields changed (validated)."""

@@ -219,6 +219,7 @@ def nuisance_fields(counts, y, inv_var, gate, centres_m, bin_width_s, irf, setti
         pedestal=s.pedestal,
         late_light=s.late_light,
         visible_shift=s.visible_shift,
+        relay_band=s.relay_band_params,
     )
     bw_, a_inv, b0, const = marginal_terms(nuis.basis, nuis.prior_mean, nuis.prior_std, y, inv_var)
     return {
