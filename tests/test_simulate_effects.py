@@ -146,16 +146,29 @@ def test_reconstruction_recovers_late_light_and_fits_like_the_simulation(
 
 def test_terms_that_cannot_be_estimated_fall_back_with_a_note(without_effects):
     """One wedge (two spots): no shared onset, no visible feature to time; the pedestal
-    is still estimated. Every term asked for, no error."""
+    and the relay band (per wedge, at the wedge's first return) are still estimated.
+    Every term asked for, no error."""
     two = without_effects.replace(
         counts=without_effects.counts[10:12], spot_angles_rad=without_effects.spot_angles_rad[10:12]
     )
     s = ReconstructionSettings(pedestal=True, late_light=True, visible_shift=True)
     data, g = prepare_level(two, s)
-    assert g.nuisance.names == ("pedestal",)
+    assert g.nuisance.names == ("pedestal", "relay_band")
     assert any(n.startswith("late light: one wedge") for n in g.nuisance.notes)
     assert any(n.startswith("visible shift: fewer than three spots") for n in g.nuisance.notes)
-    assert data.num_nuisance == 1
+    assert data.num_nuisance == 2
+
+
+def test_relay_band_without_a_first_return_falls_back_with_a_note(without_effects):
+    """A wedge whose two spots see the same light (no hidden return at all) has no first
+    return to put the band at: the term is left out with a note."""
+    first = without_effects.counts[:1]
+    flat = without_effects.replace(
+        counts=np.concatenate([first, first]), spot_angles_rad=without_effects.spot_angles_rad[:2]
+    )
+    data, g = prepare_level(flat, ReconstructionSettings(relay_band=True))
+    assert "relay_band" not in g.nuisance.names
+    assert any(n.startswith("relay band: no wedge has a first return") for n in g.nuisance.notes)
 
 
 def test_synthetic_2020_file_has_no_visible_feature(data_dir):
@@ -220,3 +233,106 @@ def test_interreflection_recovered_and_not_invented(scene, fraction):
     amplitudes = r.model["nuisance"]["posterior_mean"]["interreflection"]
     assert np.median(amplitudes) == pytest.approx(fraction, abs=0.06)
     assert r.diagnostics["fit"]["chi2_per_dof"] < 1.03
+
+
+# --- the relay lobe (docs/simulator.md) and the relay band (docs/model.md, N.7) ---------
+def _one_wall():
+    from erti.scene import Scene, Wall
+
+    return Scene(walls=(Wall(p0=(-0.6, 1.8), p1=(0.6, 1.8), height_m=2.5, albedo=1.0),))
+
+
+def test_relay_lobe_multiplies_the_renderer_weight():
+    """A lobe wider than the scene multiplies every patch by ``1 + gain``; a narrow lobe
+    centred 70 deg away from a wall leaves its transient unchanged."""
+    from erti.render import RelayLobe, render_wedges
+
+    scene = _one_wall()
+    edges = np.radians([[60.0, 90.0], [90.0, 120.0]])
+    kw = dict(first_bin_s=1.0e-8, bin_width_s=6.4e-11, num_bins=200, patch_size_m=0.02)
+    plain = render_wedges(scene, edges, **kw)
+    assert plain.max() > 0
+    wide = RelayLobe(2.0, 0.3, 1.0e4, 1.5, 1.0e4)  # factor within 1e-7 of 3 everywhere
+    np.testing.assert_allclose(
+        render_wedges(scene, edges, relay_lobe=wide, **kw), 3 * plain, rtol=1e-6
+    )
+    far = RelayLobe(2.0, 0.3, 0.05, np.radians(175.0), np.radians(3.0))
+    np.testing.assert_allclose(
+        render_wedges(scene, edges, relay_lobe=far, **kw), plain, atol=1e-9 * plain.max()
+    )
+
+
+def test_relay_lobe_settings_are_validated():
+    with pytest.raises(ErtiError, match="acquisition.relay_lobe_gain"):
+        Acquisition(relay_lobe_gain=-1.0)
+    with pytest.raises(ErtiError, match="acquisition.relay_lobe_elevation_width_deg"):
+        Acquisition.from_dict({"relay_lobe_elevation_width_deg": 0.0}, "scene.yaml")
+    with pytest.raises(ErtiError, match="acquisition.relay_lobe_azimuth_deg"):
+        Acquisition(relay_lobe_azimuth_deg=200.0)
+
+
+LOBE = dict(
+    relay_lobe_gain=1.5,
+    relay_lobe_elevation_deg=18.0,
+    relay_lobe_elevation_width_deg=3.0,
+    relay_lobe_azimuth_deg=165.0,
+    relay_lobe_azimuth_width_deg=10.0,
+)
+
+
+def _true_band_amplitudes(scene, acq, data, basis_j):
+    """Least-squares amplitude of the noise-free lobe light of each wedge on its band
+    column: ``expected_counts`` with the lobe minus without, differenced and summed to
+    the analysis bins as the reconstruction does."""
+    from erti.simulate import expected_counts
+
+    extra = expected_counts(scene, acq) - expected_counts(
+        scene, dataclasses.replace(acq, relay_lobe_gain=0.0)
+    )
+    f = ReconstructionSettings().time_rebin
+    T = extra.shape[1] // f * f
+    extra = extra[:, :T].reshape(extra.shape[0], -1, f).sum(axis=2)
+    wedge = np.diff(extra, axis=0)[:, : data.y.shape[1]]
+    w = data.inv_var
+    num = np.sum(w * wedge * basis_j, axis=1)
+    den = np.sum(w * basis_j * basis_j, axis=1)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+
+
+@pytest.mark.slow
+def test_relay_band_recovered_and_not_invented(scene):
+    """Simulated with a glossy relay lobe (gain 1.5 at 18 deg elevation, 165 +- 10 deg of
+    azimuth), the reconstruction's band amplitudes match the lobe light's own amplitude
+    on the band columns in the wedges it lights (truth > 0.3) and scatter about 0 in
+    those it does not (truth < 0.02); simulated without it, they stay near 0 where it
+    would be (negative control).
+
+    Measured (empty room, pedestal 0.33, seed 0, one chain, default budget): lit wedges
+    0-7, truth 0.31-0.63, recovered within 0.11; unlit wedges mean 0.001 (sd 0.16, 35
+    wedges: faint far walls' columns are noisy), -0.006 without the lobe; without the
+    lobe |amplitude| <= 0.07 in wedges 0-7; chi^2/dof 1.002 and 1.009.
+    """
+    s, a = scene
+    out = {}
+    for gain in (1.5, 0.0):
+        acq = dataclasses.replace(
+            a, **{**LOBE, "relay_lobe_gain": gain}, pedestal_fraction=PEDESTAL_F
+        )
+        meas = simulate(s, acq, rng=1)
+        settings = ReconstructionSettings(
+            relay_band=True, relay_band_elevation_deg=18.0, relay_band_width_deg=3.0, chains=1
+        )
+        data, guess = prepare_level(meas, settings)
+        j = guess.nuisance.names.index("relay_band")
+        truth = _true_band_amplitudes(s, acq, data, data.nuis_basis[:, j, :])
+        r = reconstruct(meas, settings, seed=0)
+        got = np.array(r.model["nuisance"]["posterior_mean"]["relay_band"])
+        out[gain] = (truth, got, r.diagnostics["fit"]["chi2_per_dof"])
+    truth, got, chi2 = out[1.5]
+    lit = truth > 0.3
+    far = truth < 0.02
+    assert lit.sum() >= 4 and far.sum() >= 10
+    assert np.abs(got[lit] - truth[lit]).max() < 0.15
+    assert abs(got[far].mean()) < 0.06 and abs(out[0.0][1][far].mean()) < 0.06
+    assert np.abs(out[0.0][1][lit]).max() < 0.12
+    assert chi2 < 1.03 and out[0.0][2] < 1.03

@@ -33,6 +33,11 @@ Discretisation
   rectangle and every cylinder, to the patch centre and to the four corners of a sub-grid;
   where they disagree (the patch straddles a shadow edge) the patch's weight is scaled by
   its visible fraction over the whole ``m x m`` sub-grid.
+
+Optionally (``relay_lobe``, a :class:`RelayLobe`) the relay spots are not Lambertian: a
+glossy lobe multiplies each patch's weight by ``1 + gain exp(-(e - e0)^2 / 2 w_e^2)
+exp(-(a - a0)^2 / 2 w_a^2)``, ``e`` the patch's elevation and ``a`` its azimuth seen from
+the origin (docs/simulator.md, "Relay lobe"; the light docs/model.md N.7 models).
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from erti.scene import Scene
 
 __all__ = [
     "DEFAULT_PATCH_SIZE_M",
+    "RelayLobe",
     "DEFAULT_VISIBILITY_SAMPLES",
     "apply_irf",
     "render_azimuth_range",
@@ -71,6 +77,35 @@ _T_EPS = 1e-9
 
 #: Smallest trapezoid side (in bins), avoids 0/0 in the CDF; a 1e-3-bin blur is invisible.
 _MIN_SPREAD_BINS = 1e-3
+
+
+@dataclass(frozen=True)
+class RelayLobe:
+    """A glossy lobe of the relay spots (module docstring): extra light at one elevation.
+
+    Attributes
+    ----------
+    gain : float
+        Peak extra weight relative to the Lambertian relay (0: none).
+    elevation_rad, elevation_width_rad : float
+        Centre and Gaussian width of the lobe in elevation seen from the edge's base.
+    azimuth_rad, azimuth_width_rad : float
+        Centre and Gaussian width in azimuth (``atan2(y, x)``).
+    """
+
+    gain: float
+    elevation_rad: float
+    elevation_width_rad: float
+    azimuth_rad: float
+    azimuth_width_rad: float
+
+    def factor(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """The weight factor at points ``(x, y, z)`` (m), ndarray of their shape."""
+        elev = np.arctan2(z, np.hypot(x, y))
+        azim = np.arctan2(y, x)
+        de = (elev - self.elevation_rad) / self.elevation_width_rad
+        da = (azim - self.azimuth_rad) / self.azimuth_width_rad
+        return 1.0 + self.gain * np.exp(-0.5 * (de * de + da * da))
 
 
 @dataclass(frozen=True)
@@ -401,6 +436,7 @@ def render_wedges(
     irf: np.ndarray | None = None,
     rng: np.random.Generator | int | None = None,
     visibility_samples: int = DEFAULT_VISIBILITY_SAMPLES,
+    relay_lobe: RelayLobe | None = None,
 ) -> np.ndarray:
     """Transients of the parts of a scene lying in azimuth wedges, by brute-force patch sums.
 
@@ -432,6 +468,8 @@ def render_wedges(
     visibility_samples : int
         Patches that straddle a shadow edge (their centre and sub-grid corners disagree)
         get a visible fraction from ``visibility_samples**2`` ray tests; 1: centre only.
+    relay_lobe : RelayLobe or None
+        A glossy lobe of the relay spots (module docstring); ``None``: Lambertian.
 
     Returns
     -------
@@ -486,6 +524,8 @@ def render_wedges(
             if q.x.size == 0:
                 continue
             frac = _visible_fraction(q, scene, clip_m, visibility_samples)
+            if relay_lobe is not None:
+                frac = frac * relay_lobe.factor(q.x, q.y, q.z)
             q = replace(q, weight=q.weight * frac).take(frac > 0)
             if q.x.size == 0:
                 continue
@@ -549,7 +589,8 @@ def render_spot_histograms(
     spot_angles_rad : ndarray of shape (N,)
         Floor polar angles ``phi_k`` in [-pi, 0], strictly decreasing.
     **kw
-        ``patch_size_m``, ``irf``, ``rng``, ``visibility_samples``: see :func:`render_wedges`.
+        ``patch_size_m``, ``irf``, ``rng``, ``visibility_samples``, ``relay_lobe``: see
+        :func:`render_wedges`.
 
     Returns
     -------

@@ -45,7 +45,7 @@ from erti.errors import ErtiError
 from erti.irf import gaussian_irf
 from erti.limits import check_memory, short_repr
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
-from erti.render import DEFAULT_PATCH_SIZE_M, render_spot_histograms
+from erti.render import DEFAULT_PATCH_SIZE_M, RelayLobe, render_spot_histograms
 from erti.scene import Scene
 
 __all__ = [
@@ -123,6 +123,14 @@ class Acquisition:
         interreflection tail, docs/model.md N.6).
     interreflection_length_m : float
         The kernel's decay length (m of range), > 0.
+    relay_lobe_gain : float
+        A glossy lobe of the relay spots (:class:`erti.render.RelayLobe`): peak extra
+        weight of the hidden light at the lobe's elevation and azimuth, in [0, 100].
+    relay_lobe_elevation_deg, relay_lobe_elevation_width_deg : float
+        Its centre in elevation (deg, in [0, 90]) and Gaussian width (deg, in (0, 90]).
+    relay_lobe_azimuth_deg, relay_lobe_azimuth_width_deg : float
+        Its centre in azimuth (deg, in [0, 180]; the open side at 180) and Gaussian width
+        (deg, in (0, 360]).
     """
 
     num_spots: int = 45
@@ -143,6 +151,11 @@ class Acquisition:
     visible_delay_s: float = 0.0
     interreflection_fraction: float = 0.0
     interreflection_length_m: float = 1.5
+    relay_lobe_gain: float = 0.0
+    relay_lobe_elevation_deg: float = 21.0
+    relay_lobe_elevation_width_deg: float = 3.0
+    relay_lobe_azimuth_deg: float = 165.0
+    relay_lobe_azimuth_width_deg: float = 10.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -208,6 +221,16 @@ class Acquisition:
             raise bad("interreflection_length_m", "in (0, 1000] m")
         if not 2.0 <= number("late_light_exponent") <= 10.0:
             raise bad("late_light_exponent", "in [2, 10]")
+        if not 0 <= number("relay_lobe_gain") <= 100:
+            raise bad("relay_lobe_gain", "in [0, 100]")
+        if not 0 <= number("relay_lobe_elevation_deg") <= 90:
+            raise bad("relay_lobe_elevation_deg", "in [0, 90] deg")
+        if not 0 < number("relay_lobe_elevation_width_deg") <= 90:
+            raise bad("relay_lobe_elevation_width_deg", "in (0, 90] deg")
+        if not 0 <= number("relay_lobe_azimuth_deg") <= 180:
+            raise bad("relay_lobe_azimuth_deg", "in [0, 180] deg")
+        if not 0 < number("relay_lobe_azimuth_width_deg") <= 360:
+            raise bad("relay_lobe_azimuth_width_deg", "in (0, 360] deg")
         if not 0 < number("visible_feature_range_m") <= 1e3:
             raise bad("visible_feature_range_m", "in (0, 1000] m")
         if not abs(number("visible_delay_s")) <= 1e-6:
@@ -453,11 +476,25 @@ def expected_counts(
         acq.num_bins,
         patch_size_m=DEFAULT_PATCH_SIZE_M if patch_size_m is None else patch_size_m,
         irf=_irf(acq),
+        relay_lobe=relay_lobe(acq),
     )
     flat = acq.visible_counts_per_bin_per_s + acq.background_counts_per_bin_per_s
     # eq. (S.1); the IRF tail may ring to -1e-20: clip to a valid Poisson mean
     mean = np.maximum(acq.dwell_s * (acq.gain * hidden + flat), 0.0)
     return mean + instrument_effects(scene, acq, angles, acq.dwell_s * acq.gain * hidden)
+
+
+def relay_lobe(acq: Acquisition) -> RelayLobe | None:
+    """The acquisition's relay lobe for the renderer, or None (``relay_lobe_gain == 0``)."""
+    if acq.relay_lobe_gain == 0:
+        return None
+    return RelayLobe(
+        acq.relay_lobe_gain,
+        math.radians(acq.relay_lobe_elevation_deg),
+        math.radians(acq.relay_lobe_elevation_width_deg),
+        math.radians(acq.relay_lobe_azimuth_deg),
+        math.radians(acq.relay_lobe_azimuth_width_deg),
+    )
 
 
 #: Length (m) of the late light's linear rise after the ceiling onset (its plateau).
