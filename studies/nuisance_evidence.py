@@ -1,13 +1,15 @@
 """Evidence for the nuisance terms: chi^2/dof of erti's fits with each term on and off.
 
 For every 2020 file given (default: the six 30 s files) this reconstructs at the default
-settings (seed 0) with the nuisance terms switched as listed in ``--variants`` and prints,
+settings (``--seeds``, default 0; ``--set KEY=VALUE`` changes a setting for every
+variant) with the nuisance terms switched as listed in ``--variants`` and prints,
 per variant, the overall chi^2/dof, the worst wedge, the ceiling, the number of facets and
 the setup estimates (pedestal fraction, late-light onset and exponent, visible delay over
 the scan). ``--json OUT`` also writes the table as JSON. ``--windows`` also prints where
 the remaining excess chi^2 lies: per range window, ``sum (z^2 - 1)`` over the gated bins
 of the normalised residuals (from the samples file's ``fit`` group) and the part coherent
-across wedges, ``sum_t (sum_k z_kt)^2 / L - 1``.
+across wedges, ``sum_t (sum_k z_kt)^2 / L - 1``. ``--by-wedge`` prints where it lies by
+wedge: ``chi2_k - dof_k`` summed, the open side's share (wedges 0-7) and the six largest.
 
 Run from the repo root: ``.venv/bin/python studies/nuisance_evidence.py [FILES...]``.
 """
@@ -15,11 +17,14 @@ Run from the repo root: ``.venv/bin/python studies/nuisance_evidence.py [FILES..
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 from pathlib import Path
 
 import numpy as np
+from _cli import parse_set, run_study, seed_list  # studies/_cli.py
+from real_data import _truth_scores  # studies/real_data.py: the scores results.md uses
 
 from erti.inference.run import reconstruct
 from erti.inference.settings import ReconstructionSettings
@@ -28,7 +33,9 @@ from erti.io.read import read_measurement
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DATA = REPO_ROOT.parent / "shared" / "data" / "erti2020"
 SCENES = ("empty_room", "big_empty_room", "board", "mannequin", "mannequins", "staircase")
-_OFF = dict(pedestal=False, late_light=False, visible_shift=False, interreflection=False)
+_OFF = dict(
+    pedestal=False, late_light=False, visible_shift=False, interreflection=False, relay_band=False
+)
 VARIANTS = {
     "none": _OFF,
     "pedestal": {**_OFF, "pedestal": True},
@@ -47,8 +54,14 @@ VARIANTS = {
         "interreflection": True,
         "interreflection_length_m": 3.0,
     },
-    "all": dict(pedestal=True, late_light=True, visible_shift=True, interreflection=True),
+    "all": dict(
+        pedestal=True, late_light=True, visible_shift=True, interreflection=True, relay_band=True
+    ),
     "default": {},
+    "default+shift": {"visible_shift": True},
+    "default+late": {"late_light": True},
+    "default+shift+late": {"visible_shift": True, "late_light": True},
+    "default-band": {"relay_band": False},
 }
 
 
@@ -73,6 +86,36 @@ def excess_by_window(samples: Path) -> list[tuple[float, float, float, float]]:
     return out
 
 
+#: The open side's wedges (wedge 0 at azimuth ~180 deg), as in studies/open_side.py.
+OPEN_SIDE = range(0, 8)
+
+
+def wedge_excess_line(excess: np.ndarray) -> str:
+    """One line: total excess chi^2, the open side's share, the six largest wedges."""
+    total = float(excess.sum())
+    top = np.argsort(-excess)[:6]
+    open_side = float(excess[list(OPEN_SIDE)].sum())
+    return (
+        f"excess chi^2 {total:.0f}: open side (wedges 0-7) {open_side:.0f} "
+        f"({100 * open_side / total:.0f} %, {len(OPEN_SIDE)} of {excess.size} wedges); "
+        f"six largest {', '.join(f'w{k} {excess[k]:.0f}' for k in top)} "
+        f"({100 * excess[top].sum() / total:.0f} %)"
+    )
+
+
+def _staircase_truth():
+    """The staircase's development truth (truth/staircase.yaml), read once."""
+    if not _TRUTH:
+        from erti.simulate import load_scene_file
+
+        truth = load_scene_file(DATA / "truth" / "staircase.yaml")
+        _TRUTH.append(truth[0] if isinstance(truth, tuple) else truth)
+    return _TRUTH[0]
+
+
+_TRUTH: list = []
+
+
 def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra) -> dict:
     """One reconstruction's figures (plain data)."""
     import tempfile
@@ -83,8 +126,13 @@ def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra)
         samples = Path(tmp) / "samples.h5" if windows else None
         rec = reconstruct(meas, s, seed=seed, samples_path=samples)
         table = excess_by_window(samples) if windows else []
+    survey = ""
+    if path.name.startswith("staircase"):
+        t = _truth_scores(rec, _staircase_truth())
+        survey = f"{t['near_ok']}/{t['near_total']}"
     fit = rec.diagnostics["fit"]
     w = np.array(fit["wedge_chi2_per_dof"])
+    excess = (w - 1.0) * np.array(fit["wedge_dof"])  # chi2_k - dof_k
     albedo = np.array([f.albedo for f in rec.facets])
     faint = int(np.sum(albedo < 0.1 * np.median(albedo))) if albedo.size else 0
     return {
@@ -97,6 +145,8 @@ def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra)
         "facets": len(rec.facets),
         "faint": faint,
         "runtime_s": rec.runtime_s,
+        "wedge_excess": [float(x) for x in excess],
+        "survey": survey,
         "nuisance": rec.model["nuisance"],
         "windows": table,
     }
@@ -109,26 +159,41 @@ def main(argv=None) -> None:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--irf-fwhm-ps", type=float, default=None)
     ap.add_argument("--windows", action="store_true", help="excess chi^2 by range window")
+    ap.add_argument(
+        "--by-wedge",
+        action="store_true",
+        help="where the excess chi^2 lies by wedge: the open side's (wedges 0-7) share "
+        "and the six largest",
+    )
+    ap.add_argument("--seeds", type=seed_list, default=[0], help="sampler seeds, e.g. 0,1,2")
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="for every variant"
+    )
     args = ap.parse_args(argv)
     files = args.files or [DATA / f"{s}_30s.mat" for s in SCENES]
     extra = {} if args.irf_fwhm_ps is None else {"irf_fwhm_s": args.irf_fwhm_ps * 1e-12}
+    extra.update(parse_set(args.set))
     rows = []
     for path in files:
-        for v in args.variants.split(","):
-            r = run(path, v, windows=args.windows, **extra)
+        for v, seed in itertools.product(args.variants.split(","), args.seeds):
+            r = run(path, v, seed=seed, windows=args.windows, **extra)
+            r["seed"] = seed
             rows.append(r)
             n = r["nuisance"]
             ped = n.get("pedestal", {}).get("fraction", math.nan)
             late = n.get("late_light", {})
             vis = n.get("visible_shift", {}).get("delay_s", [math.nan])
             print(
-                f"{r['file']:22s} {v:10s} chi2/dof {r['chi2_per_dof']:.4f} worst "
+                f"{r['file']:22s} {v:10s} seed {seed} chi2/dof {r['chi2_per_dof']:.4f} worst "
                 f"{r['worst']:.3f} (w{r['worst_wedge']}) ceiling {r['ceiling_m']:.3f} "
                 f"facets {r['facets']:3d} faint {r['faint']:2d} | f {ped:.3f} onset "
                 f"{late.get('onset_m', math.nan):.3f} p {late.get('exponent', math.nan):.2f}"
-                f" delay {vis[-1] * 1e12:+.0f} ps  {r['runtime_s']:.1f} s",
+                f" delay {vis[-1] * 1e12:+.0f} ps  {r['runtime_s']:.1f} s"
+                + (f"  survey {r['survey']}" if r["survey"] else ""),
                 flush=True,
             )
+            if args.by_wedge:
+                print("    " + wedge_excess_line(np.array(r["wedge_excess"])))
             total = sum(w[2] for w in r["windows"]) or 1.0
             for lo, hi, ex, coh in r["windows"]:
                 print(
@@ -140,4 +205,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_study(main)
