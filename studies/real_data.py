@@ -203,6 +203,7 @@ TERMS_OFF = {
     "late_light": False,
     "visible_shift": False,
     "interreflection": False,
+    "relay_band": False,
 }
 #: Indices of the drawn (not surveyed) foam partitions in truth/staircase.yaml.
 FOAM_WALLS = (2, 3)
@@ -420,18 +421,24 @@ def _terms_section(runs: dict, ref: Reconstruction, truth) -> list[str]:
             add(f"| {name} vs 60 s | {cells[0]} | {cells[1]} |")
         add("")
     add(
-        "**Where the remaining excess lies** (`.venv/bin/python studies/nuisance_evidence.py "
-        "FILES --variants default --windows`: excess chi^2 `sum (z^2 - 1)` of the normalised "
-        "residuals per range window, and its part coherent across wedges; measured with the "
-        "pedestal and the interreflection tail on). empty_room_30s "
-        "(excess 1830 in all): 1.5-2.5 m 38 %, 3.95-4.6 m 16 %, 2.5-3.0 m 15 %, 3.1-3.75 m "
-        "11 %; staircase_30s (2070): 1.05-1.5 m (the step returns) 33 %, 1.5-2.5 m 31 %, "
-        "4.6-7.5 m 20 %. The coherent part is within +-140 in every window: what remains "
-        "is wedge by wedge, where the walls and steps return light, i.e. the shapes of the "
-        "surfaces (step tops are horizontal, which vertical facets cannot represent; walls "
-        "end inside wedges), not a missing additive term. The late-light and visible-shift "
-        "terms that would remove the rest of the coherent part are off by default "
-        '(docs/model.md, "Which terms are on by default").'
+        "**Where the remaining excess lies.** By range (`.venv/bin/python "
+        "studies/nuisance_evidence.py FILES --variants default --windows`: excess chi^2 "
+        "`sum (z^2 - 1)` of the normalised residuals per range window and its part coherent "
+        "across wedges; measured before the relay band): empty_room_30s (excess 1830 in "
+        "all): 1.5-2.5 m 38 %, 3.95-4.6 m 16 %, 2.5-3.0 m 15 %, 3.1-3.75 m 11 %; "
+        "staircase_30s (2070): 1.05-1.5 m (the step returns) 33 %, 1.5-2.5 m 31 %, "
+        "4.6-7.5 m 20 %; the coherent part is within +-140 in every window, so what remains "
+        "is wedge by wedge, where walls and steps return light. By wedge (`--variants "
+        "default-band --seeds 0,1 --by-wedge`, before the relay band): the open side's "
+        "wedges 0-7 held 38-50 % of the excess in empty_room, big_empty_room, board and "
+        "mannequins and 69-71 % in mannequin, 15-29 % in the staircase files. That light, "
+        "a narrow band at one elevation on the open side's wall (`studies/open_side_band.py`, "
+        "docs/open-side.md), is now the relay band (docs/model.md, N.7). What is left: in "
+        "the staircase the two wedges where one step meets the next (13 and 16) hold "
+        "20-30 % of the excess (two surfaces side by side at nearly one range, the nearer "
+        "the taller, while the model's facets span the whole wedge: with the hard core "
+        "cut to 0.02 m, `--set hard_core_m=0.02`, wedge 13 keeps chi^2/dof 1.43-1.92 on "
+        "staircase_30s and staircase_60s)."
     )
     add("")
     return L
@@ -1049,6 +1056,7 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
         if diffs:
             text += ": " + ", ".join(f"wedge {k} ({100 * d:+.0f} cm)" for k, d in diffs)
         text += "."
+        median_albedo = float(np.median([f.albedo for f in stair.facets]))
         extra = [
             k
             for k in flagged
@@ -1068,9 +1076,14 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
                 + ", existence probabilities "
                 + ", ".join(f"{mine[k].existence_probability:.2f}" for k in extra)
                 + "); erti's wall behind it is where the authors' is (see the overlay). "
-                "Where those facets are faint they are the artefact above; they also pull "
-                "erti's own step split towards the open side (last column of the step "
-                "table), which is why the table measures erti on the authors' step wedges."
+                + (
+                    "Where those facets are faint they are the artefact above; "
+                    if any(mine[k].albedo < FAINT_ALBEDO_RATIO * median_albedo for k in extra)
+                    else "Such a facet can be the end of a step reaching into the wedge; "
+                )
+                + "they also pull erti's own step split towards the open side (last column "
+                "of the step table), which is why the table measures erti on the authors' "
+                "step wedges."
             )
         rest = [(k, d) for k, d in diffs if k not in extra]
         if rest:
