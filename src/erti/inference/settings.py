@@ -115,7 +115,8 @@ class ReconstructionSettings:
     visible_shift : bool
         The derivative of the visible-side light per wedge (the visible scene's
         per-spot delay), prior centred on the delays measured on the histograms. Off by
-        default: it changes chi^2/dof by < 0.001 where measured.
+        default: over the nine 2020 files and four seeds it changes chi^2/dof by -0.008
+        to +0.006 and lowers the staircase's survey score (docs/model.md).
     interreflection : bool
         Light of later bounces: per wedge, the wedge's own single-bounce light convolved
         with a causal exponential kernel (docs/model.md, N.6), its amplitude marginalised
