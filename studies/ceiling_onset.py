@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 from _cli import parse_set, run_study, seed_list  # studies/_cli.py
+from real_data import _faint, _truth_scores, staircase_truth  # studies/real_data.py
 from scipy.optimize import least_squares
 from scipy.special import erf
 
@@ -51,7 +52,6 @@ FILES = (
     *(f"{s}_30s" for s in ("empty_room", "big_empty_room", "board", "mannequin", "mannequins")),
     *(f"staircase_{d}s" for d in (10, 20, 30, 60)),
 )
-FAINT_ALBEDO_RATIO = 0.1
 _HALF_C = 0.5 * SPEED_OF_LIGHT_M_PER_S
 
 
@@ -154,11 +154,6 @@ def ceiling_profile(
     return h0, out
 
 
-def _faint(res) -> int:
-    albedo = np.array([f.albedo for f in res.facets])
-    return int(np.sum(albedo < FAINT_ALBEDO_RATIO * np.median(albedo))) if albedo.size else 0
-
-
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", help="file stems (default: the nine of docs/model.md)")
@@ -180,12 +175,7 @@ def main(argv=None) -> None:
         ap.error(f"--window: expected LO,HI in m with HI - LO > 0.2, got {args.window!r}")
     truth = None
     if args.seeds:
-        from real_data import _truth_scores  # studies/real_data.py
-
-        from erti.simulate import load_scene_file
-
-        truth = load_scene_file(DATA / "truth" / "staircase.yaml")
-        truth = truth[0] if isinstance(truth, tuple) else truth
+        truth = staircase_truth(DATA)
     print(
         "| file | visible step (m) | onset, joint fit (m) | width (cm) | visible delay (ps) | "
         "chi2/dof | onset without the visible term (m) | onset, single-bounce shape after it (m) "
@@ -235,7 +225,7 @@ def main(argv=None) -> None:
             out[shift] = (
                 np.mean([res.ceiling.height_m for res in runs]),
                 np.mean([res.diagnostics["fit"]["chi2_per_dof"] for res in runs]),
-                " ".join(str(_faint(res)) for res in runs),
+                " ".join(str(len(_faint(res))) for res in runs),
                 survey,
             )
         off, on = out[False], out[True]

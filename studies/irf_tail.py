@@ -67,12 +67,9 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", default="0")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from real_data import _truth_scores  # studies/real_data.py
+    from real_data import _truth_scores, staircase_truth  # studies/real_data.py
 
-    from erti.simulate import load_scene_file
-
-    truth = load_scene_file(DATA / "truth" / "staircase.yaml")
-    truth = truth[0] if isinstance(truth, tuple) else truth
+    truth = staircase_truth(DATA)
     variants = [tuple(float(x) for x in v.split(":")) for v in args.variants.split(",")]
     seeds = [int(s) for s in args.seeds.split(",")]
     for stem in args.files or FILES:

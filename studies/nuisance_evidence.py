@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from _cli import parse_set, run_study, seed_list  # studies/_cli.py
-from real_data import _truth_scores  # studies/real_data.py: the scores results.md uses
+from real_data import _faint, _truth_scores, staircase_truth  # studies/real_data.py
 
 from erti.inference.run import reconstruct
 from erti.inference.settings import ReconstructionSettings
@@ -103,19 +103,6 @@ def wedge_excess_line(excess: np.ndarray) -> str:
     )
 
 
-def _staircase_truth():
-    """The staircase's development truth (truth/staircase.yaml), read once."""
-    if not _TRUTH:
-        from erti.simulate import load_scene_file
-
-        truth = load_scene_file(DATA / "truth" / "staircase.yaml")
-        _TRUTH.append(truth[0] if isinstance(truth, tuple) else truth)
-    return _TRUTH[0]
-
-
-_TRUTH: list = []
-
-
 def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra) -> dict:
     """One reconstruction's figures (plain data)."""
     import tempfile
@@ -128,13 +115,12 @@ def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra)
         table = excess_by_window(samples) if windows else []
     survey = ""
     if path.name.startswith("staircase"):
-        t = _truth_scores(rec, _staircase_truth())
+        t = _truth_scores(rec, staircase_truth(DATA))
         survey = f"{t['near_ok']}/{t['near_total']}"
     fit = rec.diagnostics["fit"]
     w = np.array(fit["wedge_chi2_per_dof"])
     excess = (w - 1.0) * np.array(fit["wedge_dof"])  # chi2_k - dof_k
-    albedo = np.array([f.albedo for f in rec.facets])
-    faint = int(np.sum(albedo < 0.1 * np.median(albedo))) if albedo.size else 0
+    faint = len(_faint(rec))
     return {
         "file": path.name,
         "variant": variant,

@@ -50,7 +50,6 @@ from erti.io.atomic import atomic_path
 from erti.io.read import read_measurement
 from erti.irf import gaussian_irf
 from erti.plotting.fit import model_transients, nuisance_part, wedge_signals_for
-from erti.simulate import load_scene_file
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("ERTI_DATA", REPO_ROOT.parent / "shared" / "data" / "erti2020"))
@@ -234,9 +233,9 @@ def main(argv=None) -> None:
     ap.add_argument("--wall-fits", action="store_true", help="also part 4 (a few minutes)")
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
-    truth = load_scene_file(DATA / "truth" / "staircase.yaml")
-    truth = truth[0] if isinstance(truth, tuple) else truth
-    from real_data import _truth_scores  # studies/real_data.py: the scores results.md uses
+    from real_data import _truth_scores, staircase_truth  # studies/real_data.py: results.md's
+
+    truth = staircase_truth(DATA)
 
     runs = []
     for stem in args.files.split(","):

@@ -35,10 +35,10 @@ import os
 from pathlib import Path
 
 import numpy as np
+from _cli import run_study  # studies/_cli.py
 from _markers import write_between  # studies/_markers.py
 
 from erti import preprocess
-from erti.errors import ErtiError
 from erti.inference.run import reconstruct
 from erti.inference.settings import preset_settings
 from erti.io.read import read_measurement
@@ -140,8 +140,10 @@ class WallFitter:
 
 
 def _excess(stem: str) -> tuple[float, float]:
-    """Total excess chi^2 (sum chi2_k - dof_k) and total dof of the default reconstruction."""
-    res = reconstruct(read_measurement(DATA / f"{stem}.mat"), preset_settings("default"), seed=0)
+    """Total excess chi^2 (sum chi2_k - dof_k) and total dof of the default reconstruction
+    without the relay band (the excess the band is measured against)."""
+    s = preset_settings("default").replace(relay_band=False)
+    res = reconstruct(read_measurement(DATA / f"{stem}.mat"), s, seed=0)
     fit = res.diagnostics["fit"]
     c, d = np.array(fit["wedge_chi2_per_dof"]), np.array(fit["wedge_dof"])
     return float(((c - 1.0) * d).sum()), float(d.sum())
@@ -188,7 +190,7 @@ def main(argv=None) -> None:
                 else "- | - | - | "
             )
             + f"{gained:.0f} | {100 * gained / excess:.0f} % | "
-            f"{(excess - gained) / dof + 1:.3f} (now {excess / dof + 1:.3f}) | "
+            f"{(excess - gained) / dof + 1:.3f} (without it {excess / dof + 1:.3f}) | "
             f"{len(prefer['control'])} of {len(gains['control'])}, "
             f"{float(np.sum(gains['control'])):.0f} |"
         )
@@ -202,7 +204,8 @@ def main(argv=None) -> None:
         "|---|---|---|---|---|---|---|---|---|",
         *summary,
         "",
-        "*Share*: of `sum_k (chi2_k - dof_k)` of the default reconstruction (seed 0); the "
+        "*Share*: of `sum_k (chi2_k - dof_k)` of the default reconstruction without the "
+        "relay band (seed 0; docs/model.md N.7 is this band as a model term); the "
         "estimate subtracts the wall fits' gain from it (the fits are of single walls over "
         "1.3 m, not of the reconstruction, so it is indicative only).",
         "",
@@ -219,7 +222,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except ErtiError as exc:
-        raise SystemExit(f"error: {exc}") from None
+    run_study(main)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import functools
 import json
 import math
 import os
@@ -170,6 +171,14 @@ def _adaptive_section(docs_dir: Path) -> str:
 def _max_rhat(result: Reconstruction) -> float:
     values = [v for v in result.diagnostics.get("rhat", {}).values() if v is not None and v == v]
     return max(values) if values else math.nan
+
+
+@functools.cache
+def staircase_truth(data_dir: Path = DEFAULT_DATA):
+    """The staircase's development truth, ``truth/staircase.yaml`` of ``data_dir``
+    (a :class:`erti.scene.Scene`, read once)."""
+    scene, _ = load_scene_file(Path(data_dir) / "truth" / "staircase.yaml")
+    return scene
 
 
 def _faint(result: Reconstruction) -> list:
@@ -698,7 +707,7 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
         sims.append((name, truth, res, acc, steps, res.runtime_s, png))
         print(f"sim {name:11s} {len(res.facets):3d} facets  {res.runtime_s:5.1f} s", flush=True)
 
-    truth, _ = load_scene_file(data_dir / "truth" / "staircase.yaml")
+    truth = staircase_truth(data_dir)
     assert all(abs(truth.walls[j].height_m - FOAM_HEIGHT_M) < 1e-9 for j in FOAM_WALLS)
     terms = _terms_section(_terms_runs(data_dir, work_dir, seed, done), ref, truth)
     total = time.perf_counter() - t_start
@@ -1056,7 +1065,7 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
         if diffs:
             text += ": " + ", ".join(f"wedge {k} ({100 * d:+.0f} cm)" for k, d in diffs)
         text += "."
-        median_albedo = float(np.median([f.albedo for f in stair.facets]))
+        faint = _faint(stair)
         extra = [
             k
             for k in flagged
@@ -1078,7 +1087,7 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
                 + "); erti's wall behind it is where the authors' is (see the overlay). "
                 + (
                     "Where those facets are faint they are the artefact above; "
-                    if any(mine[k].albedo < FAINT_ALBEDO_RATIO * median_albedo for k in extra)
+                    if any(mine[k] in faint for k in extra)
                     else "Such a facet can be the end of a step reaching into the wedge; "
                 )
                 + "they also pull erti's own step split towards the open side (last column "

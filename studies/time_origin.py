@@ -44,12 +44,9 @@ def _survey_pairs(result) -> list[tuple[int, float, float]]:
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from real_data import _nearest_m, _surveyed_nearest  # studies/real_data.py
+    from real_data import _nearest_m, _surveyed_nearest, staircase_truth  # studies/real_data.py
 
-    from erti.simulate import load_scene_file
-
-    truth = load_scene_file(DATA / "truth" / "staircase.yaml")
-    truth = truth[0] if isinstance(truth, tuple) else truth
+    truth = staircase_truth(DATA)
     near, got = _surveyed_nearest(truth, result), _nearest_m(result)
     return [(k, v, got[k]) for k, v in sorted(near.items()) if k in got]
 
