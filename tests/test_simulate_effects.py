@@ -336,3 +336,13 @@ def test_relay_band_recovered_and_not_invented(scene):
     assert abs(got[far].mean()) < 0.06 and abs(out[0.0][1][far].mean()) < 0.06
     assert np.abs(out[0.0][1][lit]).max() < 0.12
     assert chi2 < 1.03 and out[0.0][2] < 1.03
+
+
+def test_mitransient_refuses_a_relay_lobe(scene):
+    """Mitsuba's relay spots are Lambertian: a relay lobe asked of the multi-bounce
+    renderer is refused in one line before anything is rendered, not left out."""
+    from erti.render_mitransient import expected_counts_mitransient
+
+    s, a = scene
+    with pytest.raises(ErtiError, match="acquisition.relay_lobe_gain: the mitransient renderer"):
+        expected_counts_mitransient(s, dataclasses.replace(a, relay_lobe_gain=1.0))

@@ -37,7 +37,7 @@ Discretisation
 Optionally (``relay_lobe``, a :class:`RelayLobe`) the relay spots are not Lambertian: a
 glossy lobe multiplies each patch's weight by ``1 + gain exp(-(e - e0)^2 / 2 w_e^2)
 exp(-(a - a0)^2 / 2 w_a^2)``, ``e`` the patch's elevation and ``a`` its azimuth seen from
-the origin (docs/simulator.md, "Relay lobe"; the light docs/model.md N.7 models).
+the origin (docs/simulator.md, eq. S.3's relay lobe; the light docs/model.md N.7 models).
 """
 
 from __future__ import annotations

@@ -461,6 +461,13 @@ def expected_counts_mitransient(
         Expected counts over the dwell time.
     """
     acq = Acquisition() if acquisition is None else acquisition
+    if acq.relay_lobe_gain != 0:
+        # the lobe is a weight of erti's renderer (erti.render.RelayLobe); Mitsuba's relay
+        # spots are Lambertian, so it would be left out without a word
+        raise ErtiError(
+            "acquisition.relay_lobe_gain: the mitransient renderer has Lambertian relay "
+            "spots (no relay lobe); set it to 0 or use the built-in renderer"
+        )
     irf = None if acq.irf_fwhm_s is None else gaussian_irf(acq.irf_fwhm_s, acq.bin_width_s)
     angles = default_spot_angles_rad(acq.num_spots, acq.spot_span_rad)
     hidden = render_spot_histograms_mitransient(

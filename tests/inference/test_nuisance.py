@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
+from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
 from erti.forward import gaussian_irf, wedge_transient
 from erti.inference.nuisance import marginal_terms
@@ -277,15 +278,15 @@ def test_relay_band_columns_start_at_the_first_wall():
     j = guess.nuisance.names.index("relay_band")
     onsets = np.array(guess.nuisance.estimates["relay_band"]["first_return_m"], dtype=float)
     truth = render_wedges(scene, meas.wedge_edges_rad, 0.0, 1.0e-11, 3000)
-    first = 0.5 * 299792458.0 * 1.0e-11 * np.argmax(truth > 1e-6 * truth.max(), axis=1)
+    first = 0.5 * SPEED_OF_LIGHT_M_PER_S * 1.0e-11 * np.argmax(truth > 1e-6 * truth.max(), axis=1)
     lit = (truth.max(axis=1) > 0) & (first < 2.1)
     assert lit.sum() >= 12  # 15 of the 44 wedges
     assert np.isfinite(onsets[lit]).all()
     assert np.all(onsets[lit] - first[lit] >= -0.035)
     assert np.all(onsets[lit] - first[lit] <= 0.15)
     centres = (
-        data.first_bin_s * 0.5 * 299792458.0
-        + (np.arange(data.y.shape[1]) + 0.5) * 0.5 * 299792458.0 * data.bin_width_s
+        data.first_bin_s * 0.5 * SPEED_OF_LIGHT_M_PER_S
+        + (np.arange(data.y.shape[1]) + 0.5) * 0.5 * SPEED_OF_LIGHT_M_PER_S * data.bin_width_s
     )
     peaks = centres[np.argmax(data.nuis_basis[:, j, :], axis=1)]
     want = onsets / math.cos(math.radians(18.0))
