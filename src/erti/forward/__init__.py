@@ -7,7 +7,7 @@ for existing callers.
 Numba kernels (for the sampler): :func:`transient_into`, :func:`model_into`,
 :func:`convolve_irf_into`, :func:`gaussian_loglik`, :func:`model_loglik` (model +
 log-likelihood in one call), :func:`hidden_facets_into`, :func:`any_facet_hidden`,
-:func:`work_size`.
+:func:`occluded_ceiling_into`, :func:`work_size`.
 The equations are in docs/model.md.
 """
 
@@ -19,6 +19,7 @@ from erti.forward.kernels import (
     hidden_facets_into,
     model_into,
     model_loglik,
+    occluded_ceiling_into,
     transient_into,
     work_size,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "kernel_inputs",
     "model_into",
     "model_loglik",
+    "occluded_ceiling_into",
     "transient_into",
     "wedge_transient",
     "work_size",

@@ -36,6 +36,7 @@ __all__ = [
     "gaussian_loglik",
     "model_into",
     "model_loglik",
+    "occluded_ceiling_into",
     "transient_into",
     "work_size",
 ]
@@ -68,12 +69,14 @@ _HIDDEN_KEY = 1e300
 def work_size(num_bins: int, max_facets: int) -> int:
     """Length of the float64 ``work`` buffer that :func:`model_into` needs.
 
-    ``num_bins + WORK_PER_FACET * max_facets + STRIP_SCRATCH``: :func:`model_into` keeps
-    the un-blurred transient in the first ``num_bins``; :func:`transient_into` uses
-    ``WORK_PER_FACET * n_facets + STRIP_SCRATCH`` (and allocates them if ``work`` is
-    shorter).
+    ``3 num_bins + WORK_PER_FACET * max_facets + STRIP_SCRATCH``: :func:`model_into` (and
+    :func:`occluded_ceiling_into`) keeps the un-blurred transient in the first
+    ``num_bins``; :func:`transient_into` uses ``WORK_PER_FACET * n_facets +
+    STRIP_SCRATCH`` (and allocates them if ``work`` is shorter). The last ``2 num_bins``
+    are the likelihood's (:mod:`erti.inference.posterior`): the columns that depend on
+    the facets.
     """
-    return int(num_bins) + WORK_PER_FACET * max(int(max_facets), 1) + STRIP_SCRATCH
+    return 3 * int(num_bins) + WORK_PER_FACET * max(int(max_facets), 1) + STRIP_SCRATCH
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -671,6 +674,63 @@ def _ceiling_into(out, zc, albedo, g, n_facets, r0_m, dr_m, work):
         out[i] += pref * acc
         i += 1
     return i0, i1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def occluded_ceiling_into(
+    out,
+    facets,
+    n_facets,
+    ceil_height_m,
+    ceil_albedo,
+    half_angle_rad,
+    first_bin_s,
+    bin_width_s,
+    irf,
+    work,
+):
+    """The ceiling's light that the facets hide, blurred by ``irf``, written into ``out``.
+
+    The single-bounce ceiling of (M7)-(M8) with nothing in front of it minus the same
+    ceiling behind the facets (the visible part that :func:`transient_into` adds): the
+    column of the occluded-ceiling term (docs/model.md, N.8). Zero where no facet hides
+    the ceiling (and everywhere without facets or ceiling). Same arguments as
+    :func:`model_into`; ``work`` holds at least ``work_size(num_bins, n_facets)`` values.
+    """
+    n = out.shape[0]
+    for i in range(n):
+        out[i] = 0.0
+    if n_facets == 0 or ceil_albedo == 0.0 or ceil_height_m <= 0.0:
+        return
+    tmp = work[:n]
+    for i in range(n):
+        tmp[i] = 0.0
+    sub = work[n:]
+    r0_m = _HALF_C * first_bin_s
+    dr_m = _HALF_C * bin_width_s
+    _sort_facets(facets, n_facets, half_angle_rad, sub)
+    # linear in the albedo: -(visible) + (free) = the hidden part
+    v_lo, v_hi = _ceiling_into(
+        tmp, ceil_height_m, -ceil_albedo, half_angle_rad, n_facets, r0_m, dr_m, sub
+    )
+    f_lo, f_hi = _ceiling_into(tmp, ceil_height_m, ceil_albedo, half_angle_rad, 0, r0_m, dr_m, sub)
+    lo = min(v_lo, f_lo)
+    hi = max(v_hi, f_hi)
+    # the visible part cancels the free one exactly up to the first occluded range; clear
+    # the rounding there so that the blur's span starts where the hidden light does
+    first = lo
+    while first < hi and abs(tmp[first]) <= 1e-12 * abs(ceil_albedo) * _inv6(ceil_height_m):
+        tmp[first] = 0.0
+        first += 1
+    if hi <= first:
+        for i in range(n):
+            tmp[i] = 0.0
+        return
+    if irf.shape[0] == 0:
+        for i in range(n):
+            out[i] = tmp[i]
+        return
+    _convolve_span(out, tmp, irf, first, hi - 1)
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -303,7 +303,11 @@ def assemble(
     fit = post.fit_statistics(state)  # goodness of fit, nuisance terms at posterior mean
     ceiling_delta = ceiling_support(post, state)
     nuisance = prepared.levels[-1][1].nuisance
-    terms = (*nuisance.names, *(("interreflection",) if d.tail_std > 0 else ())) if nuisance else ()
+    dependent = (
+        *(("interreflection",) if d.tail_std > 0 else ()),
+        *(("occluded_ceiling",) if d.occl_std > 0 else ()),
+    )
+    terms = (*nuisance.names, *dependent) if nuisance else ()
     irf_fwhm = s.irf_fwhm_s if measurement.irf is None and s.irf_fwhm_s else None
     settings = s.to_dict()
     settings["seed"] = seed

@@ -224,7 +224,8 @@ def tail_fields(bin_width_s: float, settings, efficiency: np.ndarray) -> dict:
     -------
     dict
         ``tail_decay`` (the kernel's factor per bin, ``exp(-c bin_width_s / 2 / length)``),
-        ``tail_mean`` (0), ``tail_std`` (0 when the term is off) and ``tail_efficiency``.
+        ``tail_mean`` (0), ``tail_std`` (0 when the term is off) and ``tail_efficiency``;
+        the occluded ceiling's prior ``occl_mean``, ``occl_std`` (0 when off; N.8).
     """
     length = settings.interreflection_length_m
     return {
@@ -232,6 +233,10 @@ def tail_fields(bin_width_s: float, settings, efficiency: np.ndarray) -> dict:
         "tail_mean": 0.0,
         "tail_std": float(settings.interreflection_prior_std) if settings.interreflection else 0.0,
         "tail_efficiency": np.ascontiguousarray(efficiency, dtype=float),
+        "occl_mean": float(settings.occluded_ceiling_prior_mean),
+        "occl_std": float(settings.occluded_ceiling_prior_std)
+        if settings.occluded_ceiling
+        else 0.0,
     }
 
 

@@ -204,9 +204,18 @@ def initial_state(post: Posterior, guess: InitialGuess) -> State:
     """One matched-filter facet per wedge (where one stands out) and the fitted ceiling.
 
     Facets start fronto-parallel at 95 % of the ceiling height, their albedo clipped to
-    ``[0.05, 20]``.
+    ``[0.05, 20]``. With the occluded-ceiling term on (docs/model.md, N.8) they start at
+    the height prior's median (``exp(log_height_mean)``) instead: a tall facet then no
+    longer pays for the ceiling it hides, and chains started tall kept one tall facet for
+    a low object and the wall behind it (growing a wall is one easy step, splitting a
+    tall facet is not).
     """
     d = post.data
+    log_h0 = math.log(0.95 * guess.ceiling_height_m) if guess.ceiling_height_m > 0 else 0.0
+    if d.occl_std > 0 or not guess.ceiling_height_m > 0:
+        log_h0 = float(post.prior.mark_mean[1])
+        if guess.ceiling_height_m > 0:
+            log_h0 = min(log_h0, math.log(0.95 * guess.ceiling_height_m))
     F = np.zeros((d.num_wedges, post.capacity, 4))
     n = np.zeros(d.num_wedges, np.int64)
     for k in range(d.num_wedges):
@@ -215,7 +224,7 @@ def initial_state(post: Posterior, guess: InitialGuess) -> State:
             continue
         t = float(np.clip(round((r - d.min_range_m) / d.range_step_m), 0, d.num_cells - 1))
         albedo = float(np.clip(guess.facet_albedo[k], 0.05, 20.0))
-        F[k, 0] = [t, math.log(albedo), math.log(0.95 * guess.ceiling_height_m), 0.0]
+        F[k, 0] = [t, math.log(albedo), log_h0, 0.0]
         n[k] = 1
     return post.make_state(F, n, guess.ceiling_height_m, guess.ceiling_albedo)
 

@@ -25,7 +25,14 @@ import numba
 import numpy as np
 from scipy import special
 
-from erti.forward import any_facet_hidden, hidden_facets_into, model_into, model_loglik, work_size
+from erti.forward import (
+    any_facet_hidden,
+    hidden_facets_into,
+    model_into,
+    model_loglik,
+    occluded_ceiling_into,
+    work_size,
+)
 from erti.inference.prior import (
     CeilingPrior,
     PriorParams,
@@ -93,6 +100,10 @@ class LevelData(NamedTuple):
     tail_efficiency : ndarray of shape (T,)
         The detector gate's relative efficiency (eq. N.1), which the tail's light passes
         like all light; shape (0,): 1 everywhere.
+    occl_mean, occl_std : float
+        Gaussian prior of every wedge's occluded-ceiling amplitude (docs/model.md, N.8:
+        the share of the ceiling's light hidden by the facets that reaches the relay);
+        ``occl_std = 0``: no such term.
     """
 
     y: np.ndarray
@@ -122,6 +133,8 @@ class LevelData(NamedTuple):
     tail_mean: float = 0.0
     tail_std: float = 0.0
     tail_efficiency: np.ndarray = np.zeros(0)
+    occl_mean: float = 0.0
+    occl_std: float = 0.0
 
     @property
     def num_nuisance(self) -> int:
@@ -227,57 +240,83 @@ _NO_B0 = np.zeros(0)
 
 
 @numba.njit(cache=True, fastmath=True)
-def _nuisance_and_tail_gain(
-    bw, a_inv, b0, const, model, gain, y, w, decay, eff, t_mean, t_std, work
+def _nuisance_and_dependent_gain(
+    bw, a_inv, b0, const, model, gain, y, w, cols, M, mean0, std0, mean1, std1, work
 ):
-    """The nuisance terms' part of the log-likelihood with the interreflection tail.
+    """The nuisance terms' part of the log-likelihood with ``M`` (1 or 2) columns that
+    depend on the facets (the interreflection tail N.6, the occluded ceiling N.8).
 
     The fixed columns' part as in :func:`_nuisance_gain`, ``const + 1/2 b'A0^-1 b`` with
-    ``b = b0 - gain (WB)'u`` and ``A0 = B'WB + S^-1``, plus the tail's (N.6-N.7): its column
-    ``c = e gain kappa * u`` depends on the facets, so it joins ``B`` here, per evaluation,
-    by the Schur complement of ``A0``: ``1/2 (beta_c - v'A0^-1 b)^2 / sigma - 1/2 log sigma
-    - 1/2 t_mean^2 / t_std^2 - log t_std`` with ``v = B'Wc``, ``sigma = c'Wc + 1/t_std^2 -
-    v'A0^-1 v`` and ``beta_c = c'W(y - gain u) + t_mean / t_std^2``. With no fixed columns
-    (``J = 0``) ``const`` is 0. ``work`` holds at least ``2 J + T`` floats.
+    ``b = b0 - gain (WB)'u`` and ``A0 = B'WB + S^-1``, plus the dependent columns' ``C``
+    (``cols[m T:(m + 1) T]``, counts per unit amplitude, priors ``N(mean_m, std_m^2)``),
+    joined by the Schur complement of ``A0`` (docs/model.md, N.7): with ``V = B'WC``,
+    ``Sigma = C'WC + diag(1/std^2) - V'A0^-1 V`` and ``e = C'W(y - gain u) + mean/std^2 -
+    V'A0^-1 b``, ``1/2 e'Sigma^-1 e - 1/2 log|Sigma| - sum_m (1/2 mean_m^2/std_m^2 + log
+    std_m)``. With no fixed columns (``J = 0``) ``const`` is 0. ``work`` holds at least
+    ``3 J`` floats.
     """
     J = b0.shape[0]
     T = model.shape[0]
     bb = work[:J]
-    v = work[J : 2 * J]
-    c = work[2 * J : 2 * J + T]
-    tail_into(c, model, decay, eff)
-    cwc = 0.0
-    cwr = 0.0
+    v0 = work[J : 2 * J]
+    v1 = work[2 * J : 3 * J]
+    c0 = cols[:T]
+    c1 = cols[T : 2 * T]
+    s00 = 0.0
+    s01 = 0.0
+    s11 = 0.0
+    e0 = 0.0
+    e1 = 0.0
     for t in range(T):
-        gc = gain * c[t]
-        c[t] = gc
-        cwc += w[t] * gc * gc
-        cwr += w[t] * gc * (y[t] - gain * model[t])
+        r = w[t] * (y[t] - gain * model[t])
+        a = c0[t]
+        s00 += w[t] * a * a
+        e0 += a * r
+        if M > 1:
+            b = c1[t]
+            s01 += w[t] * a * b
+            s11 += w[t] * b * b
+            e1 += b * r
     for j in range(J):
         acc_u = 0.0
-        acc_c = 0.0
+        acc_0 = 0.0
+        acc_1 = 0.0
         for t in range(T):
             acc_u += bw[j, t] * model[t]
-            acc_c += bw[j, t] * c[t]
+            acc_0 += bw[j, t] * c0[t]
+            if M > 1:
+                acc_1 += bw[j, t] * c1[t]
         bb[j] = b0[j] - gain * acc_u
-        v[j] = acc_c
+        v0[j] = acc_0
+        v1[j] = acc_1
     q = 0.0  # b'A0^-1 b
-    vab = 0.0  # v'A0^-1 b
-    vav = 0.0  # v'A0^-1 v
     for i in range(J):
         row_b = 0.0
-        row_v = 0.0
+        row_0 = 0.0
+        row_1 = 0.0
         for j in range(J):
             row_b += a_inv[i, j] * bb[j]
-            row_v += a_inv[i, j] * v[j]
+            row_0 += a_inv[i, j] * v0[j]
+            row_1 += a_inv[i, j] * v1[j]
         q += bb[i] * row_b
-        vab += v[i] * row_b
-        vav += v[i] * row_v
-    prec = 1.0 / (t_std * t_std)
-    sigma = cwc + prec - vav
-    e = cwr + t_mean * prec - vab
-    tail = 0.5 * e * e / sigma - 0.5 * math.log(sigma) - 0.5 * t_mean * t_mean * prec
-    return const + 0.5 * q + tail - math.log(t_std)
+        e0 -= v0[i] * row_b  # v0'A0^-1 b
+        s00 -= v0[i] * row_0
+        if M > 1:
+            e1 -= v1[i] * row_b
+            s01 -= v1[i] * row_0
+            s11 -= v1[i] * row_1
+    p0 = 1.0 / (std0 * std0)
+    s00 += p0
+    e0 += mean0 * p0
+    out = const + 0.5 * q - 0.5 * mean0 * mean0 * p0 - math.log(std0)
+    if M == 1:
+        return out + 0.5 * e0 * e0 / s00 - 0.5 * math.log(s00)
+    p1 = 1.0 / (std1 * std1)
+    s11 += p1
+    e1 += mean1 * p1
+    det = s00 * s11 - s01 * s01
+    quad = (s11 * e0 * e0 - 2.0 * s01 * e0 * e1 + s00 * e1 * e1) / det
+    return out + 0.5 * quad - 0.5 * math.log(det) - 0.5 * mean1 * mean1 * p1 - math.log(std1)
 
 
 @numba.njit(cache=True)
@@ -353,13 +392,47 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
         work,
     )
     J = d.nuis_b0.shape[1] if d.nuis_b0.shape[0] > 0 else 0
-    # the forward model is done with ``work``: its head is free scratch here
-    if d.tail_std > 0.0:
+    # the forward model is done with ``work``: its head is free scratch here, its last
+    # ``2 T`` values (kernels.work_size) hold the columns that depend on the facets
+    if d.tail_std > 0.0 or d.occl_std > 0.0:
+        T = model.shape[0]
+        W = work.shape[0]
+        cols = work[W - 2 * T : W]
+        M = 0
+        m0, s0, m1, s1 = 0.0, 1.0, 0.0, 1.0
+        if d.tail_std > 0.0:
+            tail_into(cols[:T], model, d.tail_decay, d.tail_efficiency)
+            for t in range(T):
+                cols[t] *= d.gain
+            m0, s0 = d.tail_mean, d.tail_std
+            M = 1
+        if d.occl_std > 0.0:
+            col = cols[M * T : (M + 1) * T]
+            occluded_ceiling_into(
+                col,
+                phys,
+                nk,
+                ceil_h,
+                ceil_a,
+                d.model_half_angle_rad[k],
+                d.first_bin_s,
+                d.bin_width_s,
+                d.irf,
+                work[: W - 2 * T],
+            )
+            gated = d.tail_efficiency.shape[0] == T
+            for t in range(T):
+                col[t] *= d.gain * (d.tail_efficiency[t] if gated else 1.0)
+            if M == 0:
+                m0, s0 = d.occl_mean, d.occl_std
+            else:
+                m1, s1 = d.occl_mean, d.occl_std
+            M += 1
         if J > 0:
             bw, a_inv, b0, const = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k]
         else:
             bw, a_inv, b0, const = _NO_BW, _NO_AINV, _NO_B0, 0.0
-        ll += _nuisance_and_tail_gain(
+        ll += _nuisance_and_dependent_gain(
             bw,
             a_inv,
             b0,
@@ -368,10 +441,12 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
             d.gain,
             d.y[k],
             d.inv_var[k],
-            d.tail_decay,
-            d.tail_efficiency,
-            d.tail_mean,
-            d.tail_std,
+            cols,
+            M,
+            m0,
+            s0,
+            m1,
+            s1,
             work,
         )
     elif J > 0:
@@ -562,23 +637,30 @@ class Posterior:
                 )
             )
         mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
-        if self.data.num_nuisance == 0 and self.data.tail_std == 0:
+        d = self.data
+        if d.num_nuisance == 0 and d.tail_std == 0 and d.occl_std == 0:
             return self._skellam(k, mean)
         # Nuisance amplitudes profiled at their conditional (Gaussian-approximation)
         # posterior mean; their Gaussian log prior is added (docs/model.md, N.5).
-        basis, mu, std = self.nuisance_columns(k, mean)
+        basis, mu, std = self.nuisance_columns(k, mean, rows, ceiling_height_m, ceiling_albedo)
         beta = self._amplitudes(k, mean, basis, mu, std)
         total = mean + beta @ basis
         return self._skellam(k, total) - 0.5 * float(np.sum(((beta - mu) / std) ** 2))
 
     def nuisance_columns(
-        self, k: int, mean: np.ndarray
+        self,
+        k: int,
+        mean: np.ndarray,
+        rows: np.ndarray | None = None,
+        ceiling_height_m: float = 0.0,
+        ceiling_albedo: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Wedge ``k``'s nuisance columns and their priors, given its facet model.
 
-        The fixed columns ``B_k`` and, with the interreflection tail on (docs/model.md,
-        N.6), its column ``kappa * mean``, which depends on the facet model ``mean = gain
-        * u`` (ndarray (T,)).
+        The fixed columns ``B_k``; with the interreflection tail on (docs/model.md, N.6),
+        its column ``kappa * mean``, which depends on the facet model ``mean = gain * u``
+        (ndarray (T,)); with the occluded ceiling on (N.8), the ceiling's light that the
+        facets ``rows`` (transformed, (m, 4)) hide, which needs them and the ceiling.
 
         Returns
         -------
@@ -596,9 +678,50 @@ class Posterior:
             basis.append(col)
             mu.append(d.tail_mean)
             std.append(d.tail_std)
+        if d.occl_std > 0:
+            if rows is None:
+                raise ValueError("the occluded-ceiling column needs the wedge's facet rows")
+            basis.append(self.occluded_ceiling(k, rows, ceiling_height_m, ceiling_albedo))
+            mu.append(d.occl_mean)
+            std.append(d.occl_std)
         if not basis:
             return np.zeros((0, d.num_bins)), np.zeros(0), np.zeros(0)
         return np.array(basis), np.array(mu), np.array(std)
+
+    def occluded_ceiling(
+        self, k: int, rows: np.ndarray, ceiling_height_m: float, ceiling_albedo: float
+    ) -> np.ndarray:
+        """Wedge ``k``'s occluded-ceiling column (docs/model.md, N.8), counts per unit
+        amplitude: ``e(t) gain`` times the ceiling's light hidden by the facets ``rows``
+        (transformed, (m, 4)), blurred. ndarray of shape (T,), a copy."""
+        d = self.data
+        rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
+        nk = rows.shape[0]
+        phys = np.zeros((max(nk, 1), 4))
+        to_physical(
+            rows,
+            nk,
+            ceiling_height_m,
+            d.min_range_m,
+            d.range_step_m,
+            self.prior.orientation_max_rad,
+            phys,
+        )
+        col = np.zeros(d.num_bins)
+        occluded_ceiling_into(
+            col,
+            phys,
+            nk,
+            float(ceiling_height_m),
+            float(ceiling_albedo),
+            float(d.model_half_angle_rad[k]),
+            d.first_bin_s,
+            d.bin_width_s,
+            d.irf,
+            np.zeros(work_size(d.num_bins, nk + 1)),
+        )
+        eff = d.tail_efficiency if d.tail_efficiency.shape[0] == d.num_bins else 1.0
+        return col * d.gain * eff
 
     def _amplitudes(self, k, mean, basis, mu, std) -> np.ndarray:
         """``A^-1 (B'W (y - mean) + S^-1 mu)``, ``A = B'WB + S^-1`` (the posterior mean)."""
@@ -610,15 +733,23 @@ class Posterior:
         b = wb @ (self.data.y[k] - mean) + mu / std**2
         return np.linalg.solve(a, b)
 
-    def nuisance_mean(self, k: int, mean: np.ndarray) -> np.ndarray:
+    def nuisance_mean(
+        self,
+        k: int,
+        mean: np.ndarray,
+        rows: np.ndarray | None = None,
+        ceiling_height_m: float = 0.0,
+        ceiling_albedo: float = 0.0,
+    ) -> np.ndarray:
         """Posterior mean of wedge ``k``'s nuisance amplitudes given the facet model
-        ``mean = gain * u`` (ndarray (T,)), in the order of :meth:`nuisance_columns`.
+        ``mean = gain * u`` (ndarray (T,)), in the order of :meth:`nuisance_columns`
+        (whose other arguments it passes on).
 
         Returns
         -------
         ndarray of shape (J',)
         """
-        basis, mu, std = self.nuisance_columns(k, mean)
+        basis, mu, std = self.nuisance_columns(k, mean, rows, ceiling_height_m, ceiling_albedo)
         return self._amplitudes(k, mean, basis, mu, std)
 
     def wedge_fit(
@@ -634,7 +765,7 @@ class Posterior:
             The nuisance amplitudes' posterior mean.
         """
         mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
-        basis, mu, std = self.nuisance_columns(k, mean)
+        basis, mu, std = self.nuisance_columns(k, mean, rows, ceiling_height_m, ceiling_albedo)
         beta = self._amplitudes(k, mean, basis, mu, std)
         if beta.size:
             mean = mean + beta @ basis
@@ -677,7 +808,7 @@ class Posterior:
         """Per-wedge chi^2, degrees of freedom and normalised residuals of ``state``."""
         d = self.data
         L, T = d.y.shape
-        J = d.num_nuisance + (1 if d.tail_std > 0 else 0)
+        J = d.num_nuisance + (1 if d.tail_std > 0 else 0) + (1 if d.occl_std > 0 else 0)
         chi2, dof = np.zeros(L), np.zeros(L)
         resid, beta = np.zeros((L, T)), np.zeros((L, J))
         for k in range(L):

@@ -134,6 +134,12 @@ class ReconstructionSettings:
         black shadow facets all but vanish (44 faint facets in 36 runs without, 3 with).
     relay_band_elevation_deg, relay_band_width_deg : float
         The band's centre (deg, in (0, 90)) and Gaussian width (deg, in (0, 45]).
+    occluded_ceiling : bool
+        Ceiling light that the facets hide, reaching the relay all the same, per wedge:
+        the single-bounce ceiling's light behind the wedge's facets (docs/model.md, N.8),
+        its amplitude (the share of that light seen) marginalised analytically.
+    occluded_ceiling_prior_mean, occluded_ceiling_prior_std : float
+        Gaussian prior of the amplitude.
     relay_band_prior_std : float
         Prior std of the amplitude (relative to the first return's peak).
 
@@ -261,6 +267,9 @@ class ReconstructionSettings:
     relay_band_elevation_deg: float = 18.0
     relay_band_width_deg: float = 4.0
     relay_band_prior_std: float = 1.0
+    occluded_ceiling: bool = False
+    occluded_ceiling_prior_mean: float = 0.0
+    occluded_ceiling_prior_std: float = 0.5
     interreflection: bool = True
     interreflection_length_m: float = 1.5
     interreflection_prior_std: float = 0.5
@@ -413,6 +422,7 @@ class ReconstructionSettings:
             "visible_shift",
             "interreflection",
             "relay_band",
+            "occluded_ceiling",
             "visible_facets_only",
             "tempered_wedge_guided",
         ):
@@ -443,6 +453,7 @@ class ReconstructionSettings:
             "interreflection_length_m",
             "interreflection_prior_std",
             "relay_band_prior_std",
+            "occluded_ceiling_prior_std",
         ):
             value = getattr(self, key)
             need(
@@ -458,6 +469,7 @@ class ReconstructionSettings:
             "min_delta_loglik",
             "log_albedo_mean",
             "log_height_mean",
+            "occluded_ceiling_prior_mean",
         ):
             number(key)
         need(self.area_interaction >= 0, "area_interaction", ">= 0")

@@ -102,8 +102,10 @@ def nuisance_part(
     measurement with the result's settings, gain and ceiling, and weights them with
     ``result.model["nuisance"]["posterior_mean"]``. The interreflection tail's column is
     the facet model (``facet_model``, counts, shape (num_wedges, num_bins)) convolved with
-    the tail's kernel (docs/model.md, N.6). ``None`` if the result has no nuisance terms
-    (or was made by a version without them), or has the tail and no ``facet_model``.
+    the tail's kernel (docs/model.md, N.6); the occluded ceiling's (N.8) the free
+    ceiling's light minus the ceiling's behind the result's facets. ``None`` if the result
+    has no nuisance terms (or was made by a version without them), or has the tail and no
+    ``facet_model``.
     """
     from erti.inference.init import prepare_level
     from erti.inference.settings import ReconstructionSettings
@@ -128,7 +130,7 @@ def nuisance_part(
         gain=float(result.model["gain"]),
         ceiling=(result.ceiling.height_m, result.ceiling.albedo),
     )
-    fixed = [n for n in names if n != "interreflection"]
+    fixed = [n for n in names if n not in ("interreflection", "occluded_ceiling")]
     if guess.nuisance is None or list(guess.nuisance.names) != fixed:
         return None
     out = np.zeros(data.y.shape)
@@ -148,6 +150,20 @@ def nuisance_part(
             model_k = np.ascontiguousarray(facet_model[k], dtype=float)
             tail_into(col, model_k, data.tail_decay, data.tail_efficiency)
             out[k] += rho[k] * col
+    if "occluded_ceiling" in names:
+        # N.8: the free ceiling minus the ceiling behind the result's facets
+        import dataclasses
+
+        zeta = np.asarray(means["occluded_ceiling"], dtype=float)
+        if zeta.shape[0] != out.shape[0]:
+            return None
+        axis = (data.first_bin_s, data.bin_width_s, data.num_bins, data.irf)
+        full = model_transients(result, *axis)
+        free = model_transients(dataclasses.replace(result, facets=()), *axis)
+        walls = model_transients(dataclasses.replace(result, ceiling=None), *axis)
+        eff = data.tail_efficiency if data.tail_efficiency.shape[0] == data.num_bins else 1.0
+        hidden = free - (full - walls)
+        out += zeta[:, None] * data.gain * eff * hidden
     return out
 
 
