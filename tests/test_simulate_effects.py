@@ -346,3 +346,64 @@ def test_mitransient_refuses_a_relay_lobe(scene):
     s, a = scene
     with pytest.raises(ErtiError, match="acquisition.relay_lobe_gain: the mitransient renderer"):
         expected_counts_mitransient(s, dataclasses.replace(a, relay_lobe_gain=1.0))
+
+
+# --- the occluded ceiling (docs/model.md, N.8) ----------------------------------------
+def test_occluded_ceiling_lets_hidden_ceiling_patches_through():
+    """The renderer's ``occluded_ceiling`` adds ``zeta`` of the hidden ceiling's light and
+    nothing else: linear in ``zeta``, zero without walls, and the same before the first
+    range at which the wall hides the ceiling."""
+    from erti.render import render_wedges
+    from erti.scene import Ceiling, Scene
+
+    wall = _one_wall()
+    scene = Scene(walls=wall.walls, ceiling=Ceiling(height_m=3.0, albedo=1.0))
+    edges = np.array([[1.45, 1.69]])
+    kw = dict(first_bin_s=0.0, bin_width_s=6.4e-11, num_bins=420)
+    dark = render_wedges(scene, edges, **kw)
+    half = render_wedges(scene, edges, occluded_ceiling=0.5, **kw)
+    full = render_wedges(scene, edges, occluded_ceiling=1.0, **kw)
+    np.testing.assert_allclose(half - dark, 0.5 * (full - dark), rtol=1e-9, atol=1e-15)
+    # the wall (2.5 m tall at 1.8 m) hides the ceiling beyond sqrt((1.8 * 3 / 2.5)^2 + 3^2)
+    r = 0.5 * 299792458.0 * 6.4e-11 * (np.arange(420) + 0.5)
+    first = np.hypot(1.8 * 3.0 / 2.5, 3.0)
+    assert not (full - dark)[0][r < first - 0.05].any()
+    assert (full - dark)[0][r > first + 0.1].sum() > 0
+    open_room = Scene(ceiling=Ceiling(height_m=3.0, albedo=1.0))
+    np.testing.assert_array_equal(
+        render_wedges(open_room, edges, occluded_ceiling=1.0, **kw),
+        render_wedges(open_room, edges, **kw),
+    )
+
+
+def test_occluded_ceiling_fraction_is_validated(scene):
+    with pytest.raises(ErtiError, match="acquisition.occluded_ceiling_fraction"):
+        Acquisition(occluded_ceiling_fraction=1.5)
+    with pytest.raises(ErtiError, match="acquisition.occluded_ceiling_fraction"):
+        Acquisition.from_dict({"occluded_ceiling_fraction": "half"}, "scene.yaml")
+    from erti.render_mitransient import expected_counts_mitransient
+
+    s, a = scene
+    with pytest.raises(ErtiError, match="acquisition.occluded_ceiling_fraction: the mitransient"):
+        expected_counts_mitransient(s, dataclasses.replace(a, occluded_ceiling_fraction=0.5))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fraction", [0.5, 0.0])
+def test_occluded_ceiling_recovered_and_not_invented(scene, fraction):
+    """The empty room (walls reaching the 3 m ceiling) simulated with ``fraction`` of the
+    ceiling's light behind its walls let through: reconstructed with the term on (prior
+    N(0, 0.5^2)), the wedges' amplitudes have their median at that size.
+
+    The interreflection tail is off here: both columns hold light just after a wall's
+    top, and with the tail on the two share it (measured: median 0.27 for 0.5, the tail's
+    amplitudes taking the rest; -0.02 for none).
+    """
+    s, a = scene
+    acq = dataclasses.replace(a, occluded_ceiling_fraction=fraction, pedestal_fraction=PEDESTAL_F)
+    meas = simulate(s, acq, rng=1)
+    settings = ReconstructionSettings(occluded_ceiling=True, interreflection=False, chains=1)
+    r = reconstruct(meas, settings, seed=0)
+    amplitudes = np.array(r.model["nuisance"]["posterior_mean"]["occluded_ceiling"])
+    assert np.median(amplitudes) == pytest.approx(fraction, abs=0.1)
+    assert r.diagnostics["fit"]["chi2_per_dof"] < 1.03

@@ -38,6 +38,11 @@ Optionally (``relay_lobe``, a :class:`RelayLobe`) the relay spots are not Lamber
 glossy lobe multiplies each patch's weight by ``1 + gain exp(-(e - e0)^2 / 2 w_e^2)
 exp(-(a - a0)^2 / 2 w_a^2)``, ``e`` the patch's elevation and ``a`` its azimuth seen from
 the origin (docs/simulator.md, eq. S.3's relay lobe; the light docs/model.md N.7 models).
+
+Optionally (``occluded_ceiling``, a fraction ``zeta`` in [0, 1]) the ceiling's patches
+hidden behind walls or cylinders still reach the relay with ``zeta`` of their weight:
+each ceiling patch's weight is multiplied by ``v + zeta (1 - v)``, ``v`` its visible
+fraction (the light docs/model.md N.8 models).
 """
 
 from __future__ import annotations
@@ -437,6 +442,7 @@ def render_wedges(
     rng: np.random.Generator | int | None = None,
     visibility_samples: int = DEFAULT_VISIBILITY_SAMPLES,
     relay_lobe: RelayLobe | None = None,
+    occluded_ceiling: float = 0.0,
 ) -> np.ndarray:
     """Transients of the parts of a scene lying in azimuth wedges, by brute-force patch sums.
 
@@ -470,6 +476,9 @@ def render_wedges(
         get a visible fraction from ``visibility_samples**2`` ray tests; 1: centre only.
     relay_lobe : RelayLobe or None
         A glossy lobe of the relay spots (module docstring); ``None``: Lambertian.
+    occluded_ceiling : float
+        Share in [0, 1] of a hidden ceiling patch's light that reaches the relay all the
+        same (module docstring); 0: the ceiling behind walls is dark.
 
     Returns
     -------
@@ -490,6 +499,9 @@ def render_wedges(
     if int(visibility_samples) != visibility_samples or visibility_samples < 1:
         raise ErtiError(f"visibility_samples must be an integer >= 1, got {visibility_samples}")
     visibility_samples = int(visibility_samples)
+    zeta = float(occluded_ceiling)
+    if not 0.0 <= zeta <= 1.0:
+        raise ErtiError(f"occluded_ceiling must be a fraction in [0, 1], got {occluded_ceiling}")
 
     cuts = np.unique(edges)
     if cuts.size < 2:
@@ -504,19 +516,22 @@ def render_wedges(
     last_range_m = first_range_m + num_bins * bin_range_m
     clip_m = scene.ceiling.height_m if scene.ceiling is not None else np.inf
 
-    def batches() -> Iterator[_Patches]:
+    def batches() -> Iterator[tuple[_Patches, bool]]:
         for wall in scene.walls:
-            yield from _wall_patches(wall, min(wall.height_m, clip_m), cuts, patch_size_m, rng)
+            for p in _wall_patches(wall, min(wall.height_m, clip_m), cuts, patch_size_m, rng):
+                yield p, False
         for cyl in scene.cylinders:
-            yield from _cylinder_patches(cyl, min(cyl.height_m, clip_m), cuts, patch_size_m, rng)
+            for p in _cylinder_patches(cyl, min(cyl.height_m, clip_m), cuts, patch_size_m, rng):
+                yield p, False
         if scene.ceiling is not None:
             zc = scene.ceiling.height_m
             r_lo = math.sqrt(max(0.0, first_range_m**2 - zc**2))
             r_hi = math.sqrt(max(0.0, last_range_m**2 - zc**2))
-            yield from _ceiling_patches(scene.ceiling, cuts, r_lo, r_hi, patch_size_m, rng)
+            for p in _ceiling_patches(scene.ceiling, cuts, r_lo, r_hi, patch_size_m, rng):
+                yield p, True
 
     hist = np.zeros((num_groups, num_bins))
-    for p in batches():
+    for p, is_ceiling in batches():
         for s in range(0, p.x.size, _BATCH):
             q = p.take(slice(s, s + _BATCH))
             keep = _inside(np.arctan2(q.y, q.x), cuts[0], cuts[-1]) & (q.weight > 0)
@@ -524,6 +539,8 @@ def render_wedges(
             if q.x.size == 0:
                 continue
             frac = _visible_fraction(q, scene, clip_m, visibility_samples)
+            if is_ceiling and zeta > 0.0:
+                frac = frac + zeta * (1.0 - frac)
             if relay_lobe is not None:
                 frac = frac * relay_lobe.factor(q.x, q.y, q.z)
             q = replace(q, weight=q.weight * frac).take(frac > 0)
@@ -548,6 +565,7 @@ def render_azimuth_range(
     irf: np.ndarray | None = None,
     rng: np.random.Generator | int | None = None,
     visibility_samples: int = DEFAULT_VISIBILITY_SAMPLES,
+    occluded_ceiling: float = 0.0,
 ) -> np.ndarray:
     """Transient of the part of a scene whose azimuth lies in ``[theta_lo_rad, theta_hi_rad]``.
 
@@ -568,6 +586,7 @@ def render_azimuth_range(
         irf=irf,
         rng=rng,
         visibility_samples=visibility_samples,
+        occluded_ceiling=occluded_ceiling,
     )[0]
 
 
@@ -589,8 +608,8 @@ def render_spot_histograms(
     spot_angles_rad : ndarray of shape (N,)
         Floor polar angles ``phi_k`` in [-pi, 0], strictly decreasing.
     **kw
-        ``patch_size_m``, ``irf``, ``rng``, ``visibility_samples``, ``relay_lobe``: see
-        :func:`render_wedges`.
+        ``patch_size_m``, ``irf``, ``rng``, ``visibility_samples``, ``relay_lobe``,
+        ``occluded_ceiling``: see :func:`render_wedges`.
 
     Returns
     -------

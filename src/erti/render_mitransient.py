@@ -468,6 +468,13 @@ def expected_counts_mitransient(
             "acquisition.relay_lobe_gain: the mitransient renderer has Lambertian relay "
             "spots (no relay lobe); set it to 0 or use the built-in renderer"
         )
+    if acq.occluded_ceiling_fraction != 0:
+        # a weight of erti's renderer too; Mitsuba renders the light its paths carry
+        raise ErtiError(
+            "acquisition.occluded_ceiling_fraction: the mitransient renderer renders the "
+            "light its paths carry (no extra ceiling light); set it to 0 or use the "
+            "built-in renderer"
+        )
     irf = None if acq.irf_fwhm_s is None else gaussian_irf(acq.irf_fwhm_s, acq.bin_width_s)
     angles = default_spot_angles_rad(acq.num_spots, acq.spot_span_rad)
     hidden = render_spot_histograms_mitransient(

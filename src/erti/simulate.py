@@ -131,6 +131,10 @@ class Acquisition:
     relay_lobe_azimuth_deg, relay_lobe_azimuth_width_deg : float
         Its centre in azimuth (deg, in [0, 180]; the open side at 180) and Gaussian width
         (deg, in (0, 360]).
+    occluded_ceiling_fraction : float
+        Share in [0, 1] of the light of the ceiling hidden behind walls and cylinders that
+        reaches the relay all the same (``occluded_ceiling`` of
+        :func:`erti.render.render_wedges`; the light docs/model.md N.8 models).
     """
 
     num_spots: int = 45
@@ -156,6 +160,7 @@ class Acquisition:
     relay_lobe_elevation_width_deg: float = 3.0
     relay_lobe_azimuth_deg: float = 165.0
     relay_lobe_azimuth_width_deg: float = 10.0
+    occluded_ceiling_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -231,6 +236,8 @@ class Acquisition:
             raise bad("relay_lobe_azimuth_deg", "in [0, 180] deg")
         if not 0 < number("relay_lobe_azimuth_width_deg") <= 360:
             raise bad("relay_lobe_azimuth_width_deg", "in (0, 360] deg")
+        if not 0 <= number("occluded_ceiling_fraction") <= 1:
+            raise bad("occluded_ceiling_fraction", "in [0, 1]")
         if not 0 < number("visible_feature_range_m") <= 1e3:
             raise bad("visible_feature_range_m", "in (0, 1000] m")
         if not abs(number("visible_delay_s")) <= 1e-6:
@@ -477,6 +484,7 @@ def expected_counts(
         patch_size_m=DEFAULT_PATCH_SIZE_M if patch_size_m is None else patch_size_m,
         irf=_irf(acq),
         relay_lobe=relay_lobe(acq),
+        occluded_ceiling=acq.occluded_ceiling_fraction,
     )
     flat = acq.visible_counts_per_bin_per_s + acq.background_counts_per_bin_per_s
     # eq. (S.1); the IRF tail may ring to -1e-20: clip to a valid Poisson mean
