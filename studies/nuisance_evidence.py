@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from _cli import parse_set, run_study, seed_list  # studies/_cli.py
-from real_data import _faint, _truth_scores, staircase_truth  # studies/real_data.py
+from real_data import _faint, _truth_scores, _wall_reach, staircase_truth  # studies/real_data.py
 
 from erti.inference.run import reconstruct
 from erti.inference.settings import ReconstructionSettings
@@ -62,6 +62,8 @@ VARIANTS = {
     "default+late": {"late_light": True},
     "default+shift+late": {"visible_shift": True, "late_light": True},
     "default-band": {"relay_band": False},
+    "default+occl": {"occluded_ceiling": True},
+    "default-occl": {"occluded_ceiling": False},
 }
 
 
@@ -130,6 +132,7 @@ def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra)
         "ceiling_m": rec.ceiling.height_m,
         "facets": len(rec.facets),
         "faint": faint,
+        "reach": _wall_reach(rec),
         "runtime_s": rec.runtime_s,
         "wedge_excess": [float(x) for x in excess],
         "survey": survey,
@@ -172,7 +175,8 @@ def main(argv=None) -> None:
             print(
                 f"{r['file']:22s} {v:10s} seed {seed} chi2/dof {r['chi2_per_dof']:.4f} worst "
                 f"{r['worst']:.3f} (w{r['worst_wedge']}) ceiling {r['ceiling_m']:.3f} "
-                f"facets {r['facets']:3d} faint {r['faint']:2d} | f {ped:.3f} onset "
+                f"facets {r['facets']:3d} faint {r['faint']:2d} reach {r['reach']:.2f} | "
+                f"f {ped:.3f} onset "
                 f"{late.get('onset_m', math.nan):.3f} p {late.get('exponent', math.nan):.2f}"
                 f" delay {vis[-1] * 1e12:+.0f} ps  {r['runtime_s']:.1f} s"
                 + (f"  survey {r['survey']}" if r["survey"] else ""),

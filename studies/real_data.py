@@ -233,6 +233,44 @@ def _surveyed_nearest(truth, result: Reconstruction) -> dict[int, float]:
     return out
 
 
+#: The staircase truth's room walls (3.75 m, to the drawing's ceiling).
+ROOM_WALLS = (0, 1)
+
+
+def _wall_heights(result: Reconstruction, truth) -> dict[str, list[tuple[float, float]]]:
+    """Per group of truth walls (``"room"``: the room's walls, ``"foam"``: the drawn
+    partitions), ``(true height, height of the facet there)`` for every wedge whose first
+    room wall or partition (over the wedge's rays) is of that group and holds a facet: the
+    wedge's facet nearest in range within -0.10..+0.15 m of it (+0.45 m for the
+    partitions, which every reconstruction puts 20-30 cm beyond their drawn place)."""
+    from erti.evaluate import ray_distances
+
+    out: dict[str, list[tuple[float, float]]] = {"room": [], "foam": []}
+    tall = (*ROOM_WALLS, *FOAM_WALLS)
+    for w in result.wedges:
+        d = ray_distances(truth, np.linspace(w.theta_min_rad, w.theta_max_rad, 64))
+        per = np.array([d[j].min() for j in tall])
+        i = int(np.argmin(per))
+        if not np.isfinite(per[i]):
+            continue
+        j = tall[i]
+        hi = 0.45 if j in FOAM_WALLS else 0.15
+        fs = [f for f in result.facets if f.wedge == w.index and -0.10 < f.distance_m - per[i] < hi]
+        if fs:
+            f = min(fs, key=lambda f: abs(f.distance_m - per[i]))
+            out["foam" if j in FOAM_WALLS else "room"].append((truth.walls[j].height_m, f.height_m))
+    return out
+
+
+def _height_cell(pairs: list[tuple[float, float]]) -> str:
+    """``median height (within 0.3 m of the truth: n/m)`` of :func:`_wall_heights` pairs."""
+    if not pairs:
+        return "-"
+    h = np.array([p[1] for p in pairs])
+    t = np.array([p[0] for p in pairs])
+    return f"{np.median(h):.2f} m ({int(np.sum(np.abs(h - t) <= 0.3))}/{len(h)})"
+
+
 def _truth_scores(result: Reconstruction, truth) -> dict:
     """Nearest-surface agreement (10 cm) on surveyed wedges and the step heights."""
     near = _surveyed_nearest(truth, result)
@@ -384,6 +422,21 @@ def _terms_section(runs: dict, ref: Reconstruction, truth) -> list[str]:
             f"| {label} | {t['near_ok']}/{t['near_total']} ({100 * frac:.0f} %) | "
             f"{t['near_missing']} | {steps} |"
         )
+    add("")
+    add(
+        "**Wall heights against the drawing**: per wedge whose first tall surface in the "
+        "truth is a room wall (3.75 m, i.e. to the ceiling, whose light starts at "
+        "~3.85 m) or a foam partition (2.44 m, drawn), the height of the reconstruction's "
+        "facet there (`_wall_heights` in studies/real_data.py); median over those wedges, "
+        "in brackets the wedges within 0.3 m of the drawing's height. Not every wall "
+        "reaches the ceiling: the partitions stop 1.3 m short of it."
+    )
+    add("")
+    add("| reconstruction | room walls (3.75 m) | foam partitions (2.44 m) |")
+    add("|---|---|---|")
+    for label, res in rows:
+        wh = _wall_heights(res, truth)
+        add(f"| {label} | {_height_cell(wh['room'])} | {_height_cell(wh['foam'])} |")
     if "staircase_30s" in runs:
         counts = []
         for label, res in (("erti", runs["staircase_30s"][1]), ("the authors", ref)):
@@ -711,7 +764,8 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
     assert all(abs(truth.walls[j].height_m - FOAM_HEIGHT_M) < 1e-9 for j in FOAM_WALLS)
     terms = _terms_section(_terms_runs(data_dir, work_dir, seed, done), ref, truth)
     total = time.perf_counter() - t_start
-    text = _page(real, stair, ref, sims, (fit_png, detail_png, meas_png, overlay_png), total, seed)
+    pngs = (fit_png, detail_png, meas_png, overlay_png)
+    text = _page(real, stair, ref, sims, pngs, total, seed, truth)
     text = text.rstrip("\n") + "\n\n" + "\n".join(terms) + "\n\n" + _dwell_section(docs_dir)
     text += "\n\n" + _adaptive_section(docs_dir)
     text += "\n\n" + OTHER_STUDIES
@@ -732,7 +786,7 @@ def run(data_dir: Path, docs_dir: Path, work_dir: Path, seed: int) -> None:
     print(f"total {total:.0f} s")
 
 
-def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
+def _page(real, stair, ref, sims, pngs, total_s, seed, stair_truth) -> str:
     fit_png, detail_png, meas_png, overlay_png = pngs
     L: list[str] = []
     add = L.append
@@ -990,12 +1044,12 @@ def _page(real, stair, ref, sims, pngs, total_s, seed) -> str:
     # --- notes
     add("## What does not work well")
     add("")
-    L.extend(_notes(real, stair, ref, flagged, steps, sims))
+    L.extend(_notes(real, stair, ref, flagged, steps, sims, stair_truth))
     add("")
     return "\n".join(L)
 
 
-def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
+def _notes(real, stair, ref, flagged, steps, sims, stair_truth) -> list[str]:
     """Observations; the numbers are recomputed on every run (see also the figures)."""
     out = []
     bad = [(n, _max_rhat(r)) for n, _m, r, *_ in real if _max_rhat(r) > 1.1]
@@ -1121,7 +1175,6 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
             "light; erti models this partial occlusion, the 2020 code does not, and "
             "neither is ground truth."
         )
-    tall = [f.height_m for f in stair.facets if f.height_m > 1.5]
     capped = sum(abs(f.height_m - ref.ceiling.height_m) < 0.02 for f in ref.facets)
     farthest: dict[int, object] = {}
     for f in stair.facets:
@@ -1129,21 +1182,26 @@ def _notes(real, stair, ref, flagged, steps, sims) -> list[str]:
             farthest[f.wedge] = f
     reach = np.array([f.reaches_ceiling_probability for f in farthest.values()])
     reach = reach[np.isfinite(reach)]
-    if tall:
+    ours, theirs = (_wall_heights(r, stair_truth) for r in (stair, ref))
+    if ours["room"] and ours["foam"]:
         out.append(
-            f"* **Walls come out short of the ceiling.** erti's walls in staircase_30s "
-            f"range from {min(tall):.1f} to {max(tall):.1f} m from wedge to wedge (the "
-            "room's walls surely reach the ceiling). The posterior probability that a "
-            "wedge's farthest facet reaches the ceiling (`reaches_ceiling_probability` "
-            f"of each facet) is at least 0.5 in {int(np.sum(reach >= 0.5))} of "
-            f"{reach.size} wedges (median {np.median(reach):.2f}): the posterior, not "
-            "only the point estimate, puts these walls below the ceiling. The data decide "
-            "a wall's top only weakly (the top of a wall and the ceiling near it return "
-            "light at nearly the same time), and the height prior (log-normal, median "
-            "1 m, for the first facet of a run; `log_height_mean`, `log_height_std`) "
-            "then pulls each run of wall facets down; a prior that knows rooms' walls "
-            "usually reach their ceiling is not built. The authors' code has "
-            f"{capped} of its {len(ref.facets)} facets exactly at its ceiling height."
+            "* **Wall heights: the room's walls stop a little short of the ceiling.** On the "
+            "staircase's truth (the wall-height table of the nuisance-terms section below) "
+            "erti's facets (staircase_30s) on the room's "
+            f"walls (3.75 m in the drawing, to its ceiling) are {_height_cell(ours['room'])} "
+            "tall (median, in brackets within 0.3 m), the authors' "
+            f"{_height_cell(theirs['room'])}; "
+            "on the foam partitions (2.44 m, short of the ceiling by 1.3 m) erti's are "
+            f"{_height_cell(ours['foam'])}, the authors' {_height_cell(theirs['foam'])}: the "
+            f"2020 code puts {capped} of its {len(ref.facets)} facets exactly at its ceiling "
+            "height, partitions included. The posterior probability that a wedge's "
+            "farthest facet reaches the ceiling (`reaches_ceiling_probability`) is at least "
+            f"0.5 in {int(np.sum(reach >= 0.5))} of {reach.size} wedges (median "
+            f"{np.median(reach):.2f}). A wall's top is decided only weakly (the top of a "
+            "wall and the ceiling near it return light at nearly the same time), and the "
+            "data hold light after the top of a wall reaching the ceiling that a single "
+            "bounce cannot make; the occluded-ceiling term that would let such walls reach "
+            "it (docs/model.md, N.8) raises the partitions as well (to ~3.1 m), so it is off."
         )
     missed = []
     for name, truth, res, _acc, *_ in sims:
