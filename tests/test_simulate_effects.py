@@ -151,7 +151,13 @@ def test_terms_that_cannot_be_estimated_fall_back_with_a_note(without_effects):
     two = without_effects.replace(
         counts=without_effects.counts[10:12], spot_angles_rad=without_effects.spot_angles_rad[10:12]
     )
-    s = ReconstructionSettings(pedestal=True, late_light=True, visible_shift=True)
+    s = ReconstructionSettings(
+        pedestal=True,
+        late_light=True,
+        visible_shift=True,
+        relay_band_follows_facets=False,
+        relay_band_prior_std=1.0,
+    )
     data, g = prepare_level(two, s)
     assert g.nuisance.names == ("pedestal", "relay_band")
     assert any(n.startswith("late light: one wedge") for n in g.nuisance.notes)
@@ -166,7 +172,10 @@ def test_relay_band_without_a_first_return_falls_back_with_a_note(without_effect
     flat = without_effects.replace(
         counts=np.concatenate([first, first]), spot_angles_rad=without_effects.spot_angles_rad[:2]
     )
-    data, g = prepare_level(flat, ReconstructionSettings(relay_band=True))
+    s = ReconstructionSettings(
+        relay_band=True, relay_band_follows_facets=False, relay_band_prior_std=1.0
+    )
+    data, g = prepare_level(flat, s)
     assert "relay_band" not in g.nuisance.names
     assert any(n.startswith("relay band: no wedge has a first return") for n in g.nuisance.notes)
 
@@ -320,7 +329,12 @@ def test_relay_band_recovered_and_not_invented(scene):
         )
         meas = simulate(s, acq, rng=1)
         settings = ReconstructionSettings(
-            relay_band=True, relay_band_elevation_deg=18.0, relay_band_width_deg=3.0, chains=1
+            relay_band=True,
+            relay_band_elevation_deg=18.0,
+            relay_band_width_deg=3.0,
+            relay_band_follows_facets=False,
+            relay_band_prior_std=1.0,
+            chains=1,
         )
         data, guess = prepare_level(meas, settings)
         j = guess.nuisance.names.index("relay_band")
@@ -335,6 +349,37 @@ def test_relay_band_recovered_and_not_invented(scene):
     assert np.abs(got[lit] - truth[lit]).max() < 0.15
     assert abs(got[far].mean()) < 0.06 and abs(out[0.0][1][far].mean()) < 0.06
     assert np.abs(out[0.0][1][lit]).max() < 0.12
+    assert chi2 < 1.03 and out[0.0][2] < 1.03
+
+
+@pytest.mark.slow
+def test_facet_following_band_recovers_the_lobe_gain(scene):
+    """The facet-following band's amplitude is the relay lobe's gain: simulated with a
+    lobe of gain 1.5 (18 deg elevation, width 3 deg; azimuth 165 +- 10 deg), the wedge at
+    azimuth ``a_k`` holds ``1.5 exp(-(a_k - 165)^2 / 2 10^2)`` of it (the lobe's own
+    factor, eq. S.3), and the reconstruction with the band (width 3 deg) reports that;
+    simulated without the lobe it reports ~0 there (negative control)."""
+    s, a = scene
+    out = {}
+    for gain in (1.5, 0.0):
+        acq = dataclasses.replace(
+            a, **{**LOBE, "relay_lobe_gain": gain}, pedestal_fraction=PEDESTAL_F
+        )
+        meas = simulate(s, acq, rng=1)
+        settings = ReconstructionSettings(
+            relay_band_follows_facets=True, relay_band_width_deg=3.0, chains=1
+        )
+        r = reconstruct(meas, settings, seed=0)
+        azimuth = np.degrees([0.5 * (w.theta_min_rad + w.theta_max_rad) for w in r.wedges])
+        truth = gain * np.exp(-0.5 * ((azimuth - 165.0) / 10.0) ** 2)
+        got = np.array(r.model["nuisance"]["posterior_mean"]["relay_band"])
+        out[gain] = (truth, got, r.diagnostics["fit"]["chi2_per_dof"])
+    truth, got, chi2 = out[1.5]
+    lit, dark = truth > 0.75, truth < 0.01
+    assert lit.sum() >= 3 and dark.sum() >= 20
+    assert np.abs(got[lit] - truth[lit]).max() < 0.35
+    assert abs(np.median(got[dark])) < 0.1
+    assert np.abs(out[0.0][1][lit]).max() < 0.2
     assert chi2 < 1.03 and out[0.0][2] < 1.03
 
 

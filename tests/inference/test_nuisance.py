@@ -273,7 +273,12 @@ def test_relay_band_columns_start_at_the_first_wall():
 
     scene, acq = load_scene("empty_room")
     meas = simulate(scene, acq, rng=3)
-    s = ReconstructionSettings(relay_band=True, relay_band_elevation_deg=18.0)
+    s = ReconstructionSettings(
+        relay_band=True,
+        relay_band_elevation_deg=18.0,
+        relay_band_follows_facets=False,
+        relay_band_prior_std=1.0,
+    )
     data, guess = prepare_level(meas, s)
     j = guess.nuisance.names.index("relay_band")
     onsets = np.array(guess.nuisance.estimates["relay_band"]["first_return_m"], dtype=float)

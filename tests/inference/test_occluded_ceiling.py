@@ -164,8 +164,9 @@ def _data(J: int, rng, *, tail: bool, occl: tuple[float, float]) -> LevelData:
     )
 
 
-def _dense(d: LevelData, k: int) -> float:
-    """``log N(y; m + B~ mu~, W^-1 + B~ S~ B~')`` with the columns written out here."""
+def _dense(d: LevelData, k: int, extra=None) -> float:
+    """``log N(y; m + B~ mu~, W^-1 + B~ S~ B~')`` with the columns written out here
+    (``extra``: one more ``(column, prior mean, prior std)``)."""
     irf = d.irf
     phys = _physical(ROWS)
     m = d.gain * wedge_transient(phys, CEILING, G, d.first_bin_s, d.bin_width_s, T, irf)
@@ -188,6 +189,10 @@ def _dense(d: LevelData, k: int) -> float:
         cols.append(d.gain * d.tail_efficiency * (free - vis))
         means.append(d.occl_mean)
         stds.append(d.occl_std)
+    if extra is not None:
+        cols.append(extra[0])
+        means.append(extra[1])
+        stds.append(extra[2])
     B, mean, S = np.array(cols), np.array(means), np.diag(np.array(stds) ** 2)
     cov = np.diag(1.0 / d.inv_var[k]) + B.T @ S @ B
     dropped = -0.5 * T * math.log(2 * math.pi) + 0.5 * float(np.sum(np.log(d.inv_var[k])))

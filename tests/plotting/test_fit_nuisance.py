@@ -9,6 +9,8 @@ facets); the likelihood builds it with the compiled kernel
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from erti.geometry import facet_endpoints
@@ -49,7 +51,10 @@ def _case():
             "time_rebin": 1,
             "irf_fwhm_s": 1e-10,
             "min_range_m": 0.05,
-            "nuisance": {"terms": ["occluded_ceiling"], "posterior_mean": {"occluded_ceiling": zeta}},
+            "nuisance": {
+                "terms": ["occluded_ceiling"],
+                "posterior_mean": {"occluded_ceiling": zeta},
+            },
         },
         settings=SETTINGS,
     )
@@ -89,3 +94,32 @@ def test_nuisance_part_is_the_likelihoods_occluded_ceiling():
         assert col.max() > 0  # the wall hides some ceiling in every wedge
         np.testing.assert_allclose(part[k], zeta[k] * col, rtol=1e-6, atol=1e-6 * col.max())
     assert not part[0].any()  # zeta_0 = 0
+
+
+def test_nuisance_part_is_the_likelihoods_facet_following_band():
+    """The same for the relay band following the facets (docs/model.md, N.7b)."""
+    result, meas, gains = _case()
+    settings = {**SETTINGS, "occluded_ceiling": False, "relay_band": True}
+    settings["relay_band_follows_facets"] = True
+    nuis = {"terms": ["relay_band"], "posterior_mean": {"relay_band": list(gains)}}
+    result = dataclasses.replace(
+        result, settings=settings, model={**result.model, "nuisance": nuis}
+    )
+    expected = GAIN * model_transients(result, 0.0, BIN_WIDTH_S, NUM_BINS)
+    part = nuisance_part(result, meas, expected)
+    assert part is not None and part.shape == expected.shape
+
+    s = ReconstructionSettings(**settings)
+    data, _ = prepare_level(meas, s, gain=GAIN, ceiling=(2.8, 0.9))
+    post = build_posterior(data, s)
+    for k, w in enumerate(result.wedges):
+        phys = np.array(
+            [
+                [f.distance_m, f.height_m, f.albedo, f.orientation_rad]
+                for f in result.facets
+                if f.wedge == w.index
+            ]
+        )
+        col = post.band_column(k, transformed_rows(phys, post.grid), 2.8)
+        assert col.max() > 0
+        np.testing.assert_allclose(part[k], gains[k] * col, rtol=1e-9, atol=1e-9 * col.max())

@@ -69,14 +69,14 @@ _HIDDEN_KEY = 1e300
 def work_size(num_bins: int, max_facets: int) -> int:
     """Length of the float64 ``work`` buffer that :func:`model_into` needs.
 
-    ``3 num_bins + WORK_PER_FACET * max_facets + STRIP_SCRATCH``: :func:`model_into` (and
+    ``4 num_bins + WORK_PER_FACET * max_facets + STRIP_SCRATCH``: :func:`model_into` (and
     :func:`occluded_ceiling_into`) keeps the un-blurred transient in the first
     ``num_bins``; :func:`transient_into` uses ``WORK_PER_FACET * n_facets +
-    STRIP_SCRATCH`` (and allocates them if ``work`` is shorter). The last ``2 num_bins``
+    STRIP_SCRATCH`` (and allocates them if ``work`` is shorter). The last ``3 num_bins``
     are the likelihood's (:mod:`erti.inference.posterior`): the columns that depend on
     the facets.
     """
-    return 3 * int(num_bins) + WORK_PER_FACET * max(int(max_facets), 1) + STRIP_SCRATCH
+    return 4 * int(num_bins) + WORK_PER_FACET * max(int(max_facets), 1) + STRIP_SCRATCH
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")

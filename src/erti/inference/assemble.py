@@ -306,6 +306,7 @@ def assemble(
     dependent = (
         *(("interreflection",) if d.tail_std > 0 else ()),
         *(("occluded_ceiling",) if d.occl_std > 0 else ()),
+        *(("relay_band",) if d.band_std > 0 else ()),
     )
     terms = (*nuisance.names, *dependent) if nuisance else ()
     irf_fwhm = s.irf_fwhm_s if measurement.irf is None and s.irf_fwhm_s else None
@@ -330,6 +331,17 @@ def assemble(
                 **(
                     {"interreflection_length_m": float(s.interreflection_length_m)}
                     if d.tail_std > 0
+                    else {}
+                ),
+                **(
+                    {
+                        "relay_band": {
+                            "elevation_deg": float(s.relay_band_elevation_deg),
+                            "width_deg": float(s.relay_band_width_deg),
+                            "follows_facets": True,
+                        }
+                    }
+                    if d.band_std > 0
                     else {}
                 ),
                 "posterior_mean": {

@@ -28,6 +28,7 @@ from erti.errors import ErtiError
 from erti.forward import gaussian_irf, model_into, wedge_transient, work_size
 from erti.inference.nuisance import (
     NuisanceBasis,
+    band_table,
     box_steps,
     build_nuisance,
     gate_efficiency,
@@ -240,6 +241,39 @@ def tail_fields(bin_width_s: float, settings, efficiency: np.ndarray) -> dict:
     }
 
 
+def band_fields(settings, centres_m, irf, efficiency, gain, half_angle_rad) -> dict:
+    """The :class:`LevelData` fields of the facet-following relay band (docs/model.md, N.7).
+
+    Empty (the band off, or a fixed column) unless ``settings.relay_band`` and
+    ``settings.relay_band_follows_facets``: then the table of the band's light over the
+    facet's distance (:func:`erti.inference.nuisance.band_table`), the band's centre and
+    width (rad), each wedge's scale ``gain * 2 g_k`` (its width at unit distance: a
+    facet at ``d`` adds ``scale * albedo * d * table(d)`` times its share of the band),
+    each table entry's nonzero span and the prior ``N(0, relay_band_gain_prior_std^2)``.
+    """
+    s = settings
+    if not (s.relay_band and s.relay_band_follows_facets):
+        return {}
+    table, r0, step = band_table(
+        centres_m, irf, efficiency, s.relay_band_elevation_deg, s.relay_band_width_deg
+    )
+    nonzero = table != 0
+    lo = np.where(nonzero.any(axis=1), nonzero.argmax(axis=1), 0)
+    hi = np.where(nonzero.any(axis=1), table.shape[1] - nonzero[:, ::-1].argmax(axis=1), 0)
+    return {
+        "band_table": table,
+        "band_lo": np.ascontiguousarray(lo, dtype=np.int64),
+        "band_hi": np.ascontiguousarray(hi, dtype=np.int64),
+        "band_r0": float(r0),
+        "band_step": float(step),
+        "band_e0": math.radians(s.relay_band_elevation_deg),
+        "band_w": math.radians(s.relay_band_width_deg),
+        "band_scale": np.ascontiguousarray(2.0 * float(gain) * np.asarray(half_angle_rad)),
+        "band_mean": 0.0,
+        "band_std": float(s.relay_band_gain_prior_std),
+    }
+
+
 def prepare_level(
     meas: Measurement,
     settings: ReconstructionSettings,
@@ -320,6 +354,7 @@ def prepare_level(
         relay_band=settings.relay_band_params,
     )
     nuis_fixed = np.einsum("lj,ljt->lt", nuis.prior_mean, nuis.basis)
+    eff = gate_efficiency(m.counts, gate, centres_m)
     y_init = y - nuis_fixed
 
     # --- ceiling height: the one shape shared by every wedge (see _fit_ceiling)
@@ -404,7 +439,8 @@ def prepare_level(
         nuis_const=const,
         nuis_mean=np.ascontiguousarray(nuis.prior_mean),
         nuis_std=np.ascontiguousarray(nuis.prior_std),
-        **tail_fields(bw, settings, gate_efficiency(m.counts, gate, centres_m)),
+        **tail_fields(bw, settings, eff),
+        **band_fields(settings, centres_m, irf, eff, gain, half),
     )
     guess = InitialGuess(float(ceil_h), float(ceil_albedo), facet_range, facet_albedo, nuis)
     return data, guess

@@ -204,15 +204,16 @@ def initial_state(post: Posterior, guess: InitialGuess) -> State:
     """One matched-filter facet per wedge (where one stands out) and the fitted ceiling.
 
     Facets start fronto-parallel at 95 % of the ceiling height, their albedo clipped to
-    ``[0.05, 20]``. With the occluded-ceiling term on (docs/model.md, N.8) they start at
-    the height prior's median (``exp(log_height_mean)``) instead: a tall facet then no
-    longer pays for the ceiling it hides, and chains started tall kept one tall facet for
-    a low object and the wall behind it (growing a wall is one easy step, splitting a
-    tall facet is not).
+    ``[0.05, 20]``. With a column that follows the facets besides the tail (the
+    occluded ceiling, docs/model.md N.8, or the facet-following relay band, N.7) they
+    start at the height prior's median (``exp(log_height_mean)``) instead: such a column
+    lets a tall facet stand for a low object and the wall behind it (it restores the
+    hidden ceiling, or its band mimics the object's light), and chains started tall
+    stayed there (growing a wall is one easy step, splitting a tall facet is not).
     """
     d = post.data
     log_h0 = math.log(0.95 * guess.ceiling_height_m) if guess.ceiling_height_m > 0 else 0.0
-    if d.occl_std > 0 or not guess.ceiling_height_m > 0:
+    if d.occl_std > 0 or d.band_std > 0 or not guess.ceiling_height_m > 0:
         log_h0 = float(post.prior.mark_mean[1])
         if guess.ceiling_height_m > 0:
             log_h0 = min(log_h0, math.log(0.95 * guess.ceiling_height_m))

@@ -29,9 +29,12 @@ from scipy.optimize import least_squares
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 
 __all__ = [
+    "BAND_TABLE_STEP_M",
     "LATE_EXPONENT_BOUNDS",
     "PRE_HIDDEN_WINDOW_M",
     "NuisanceBasis",
+    "band_table",
+    "band_transients",
     "box_steps",
     "build_nuisance",
     "marginal_terms",
@@ -369,6 +372,71 @@ def band_transient(
     cum = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(z))])
     z_edges = np.sqrt(np.clip(np.asarray(edges_m, dtype=float) ** 2 - d * d, 0.0, None))
     return np.diff(np.interp(z_edges, z, cum))
+
+
+def band_transients(
+    distances_m: np.ndarray, edges_m: np.ndarray, elevation_deg: float, width_deg: float
+) -> np.ndarray:
+    """:func:`band_transient` for many plane distances at once, ndarray (D, T).
+
+    With ``z = d tau`` the weight ``d^2 z^2 / R^8 dz`` becomes ``d^-3 tau^2 / (1 +
+    tau^2)^4 dtau`` and the elevation ``atan(tau)`` no longer depends on ``d``: one
+    cumulative integral ``F(tau)`` (trapezoids on ``tau`` steps of 1e-4 up to 3, i.e. 72
+    deg, where the band's weight is nil) serves every distance, ``h_d(bin) = d^-3 [F(tau_hi)
+    - F(tau_lo)]`` with ``tau = sqrt(R^2 / d^2 - 1)`` at the bin edges, capped at
+    ``BAND_PLANE_HEIGHT_M / d`` like :func:`band_transient`.
+    """
+    tau = np.linspace(0.0, 3.0, 30001)
+    elev = np.degrees(np.arctan(tau))
+    g = (
+        tau
+        * tau
+        / (1.0 + tau * tau) ** 4
+        * np.exp(-0.5 * ((elev - elevation_deg) / width_deg) ** 2)
+    )
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(tau))])
+    d = np.asarray(distances_m, dtype=float)[:, None]
+    e = np.asarray(edges_m, dtype=float)[None, :]
+    t_edges = np.sqrt(np.clip(e * e / (d * d) - 1.0, 0.0, None))
+    t_edges = np.minimum(t_edges, BAND_PLANE_HEIGHT_M / d)
+    return np.diff(np.interp(t_edges, tau, cum), axis=1) / d**3
+
+
+#: Spacing (m) of the relay band's table of columns over the nearest facet's range
+#: (:func:`band_table`); the likelihood interpolates linearly between entries.
+BAND_TABLE_STEP_M = 0.005
+
+#: Relative floor below which the band table's entries are set to zero (their far tails).
+BAND_TABLE_FLOOR = 1e-9
+
+
+def band_table(
+    centres_m: np.ndarray, irf: np.ndarray, eff: np.ndarray, elevation_deg: float, width_deg: float
+) -> tuple[np.ndarray, float, float]:
+    """The relay band's light of a plane at each distance of a grid (N.7, facet-dependent).
+
+    Entry ``j`` is the band's light per unit width of a plane facing the edge at ``r0 + j
+    step`` (:func:`band_transients`, 1/m^3 per bin), blurred by the IRF, times the gate
+    efficiency ``eff``; values below ``BAND_TABLE_FLOOR`` of the entry's peak are 0.
+
+    Returns
+    -------
+    table : ndarray of shape (D, T)
+    r0_m, step_m : float
+        The grid's first distance and spacing (``BAND_TABLE_STEP_M``), from the axis's
+        first bin centre to its last.
+    """
+    dr = float(centres_m[1] - centres_m[0])
+    edges = np.concatenate([centres_m - dr / 2, [centres_m[-1] + dr / 2]])
+    r0 = max(float(centres_m[0]), 0.05)
+    D = int(math.floor((float(centres_m[-1]) - r0) / BAND_TABLE_STEP_M)) + 1
+    dist = r0 + BAND_TABLE_STEP_M * np.arange(D)
+    raw = band_transients(dist, edges, elevation_deg, width_deg)
+    table = np.stack([_smooth(raw[j], irf) * eff for j in range(D)])
+    # the Gaussian's far tails (< 1e-9 of each entry's peak) set to 0, so that every entry
+    # is nonzero on a short span only (the likelihood loops over that span)
+    table[table < BAND_TABLE_FLOOR * table.max(axis=1, keepdims=True)] = 0.0
+    return np.ascontiguousarray(table), r0, BAND_TABLE_STEP_M
 
 
 def _relay_band(y, inv_var, gate, centres_m, irf, elevation_deg, width_deg, prior_std, eff):

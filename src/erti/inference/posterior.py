@@ -104,6 +104,17 @@ class LevelData(NamedTuple):
         Gaussian prior of every wedge's occluded-ceiling amplitude (docs/model.md, N.8:
         the share of the ceiling's light hidden by the facets that reaches the relay);
         ``occl_std = 0``: no such term.
+    band_table, band_r0, band_step : ndarray of shape (D, T), float, float
+        The facet-following relay band (docs/model.md, N.7): the band's light per unit
+        width of a plane at distance ``band_r0 + j band_step`` (m), entry ``j``; nonzero
+        in bins ``band_lo[j] <= t < band_hi[j]`` (int64 arrays of shape (D,)).
+    band_e0, band_w : float
+        The band's centre elevation and Gaussian width (rad).
+    band_scale : ndarray of shape (L,)
+        Each wedge's scale of the column, ``gain * 2 g_k`` (counts m^2 per radian-metre).
+    band_mean, band_std : float
+        Gaussian prior of every wedge's band amplitude; ``band_std = 0``: the band is not
+        a facet-following column (it may be a fixed one among ``nuis_*``).
     """
 
     y: np.ndarray
@@ -135,6 +146,16 @@ class LevelData(NamedTuple):
     tail_efficiency: np.ndarray = np.zeros(0)
     occl_mean: float = 0.0
     occl_std: float = 0.0
+    band_table: np.ndarray = np.zeros((0, 0))
+    band_lo: np.ndarray = np.zeros(0, np.int64)
+    band_hi: np.ndarray = np.zeros(0, np.int64)
+    band_r0: float = 0.0
+    band_step: float = 1.0
+    band_e0: float = 0.0
+    band_w: float = 1.0
+    band_scale: np.ndarray = np.zeros(0)
+    band_mean: float = 0.0
+    band_std: float = 0.0
 
     @property
     def num_nuisance(self) -> int:
@@ -239,84 +260,171 @@ _NO_AINV = np.zeros((0, 0))
 _NO_B0 = np.zeros(0)
 
 
+#: Most columns that depend on the facets (the tail, the occluded ceiling, the relay band).
+MAX_DEPENDENT = 3
+
+
 @numba.njit(cache=True, fastmath=True)
 def _nuisance_and_dependent_gain(
-    bw, a_inv, b0, const, model, gain, y, w, cols, M, mean0, std0, mean1, std1, work
+    bw, a_inv, b0, const, model, gain, y, w, cols, M, m0, s0, m1, s1, m2, s2, work
 ):
-    """The nuisance terms' part of the log-likelihood with ``M`` (1 or 2) columns that
-    depend on the facets (the interreflection tail N.6, the occluded ceiling N.8).
+    """The nuisance terms' part of the log-likelihood with ``M`` (1 to 3) columns that
+    depend on the facets (the interreflection tail N.6, the occluded ceiling N.8, the
+    facet-following relay band N.7).
 
     The fixed columns' part as in :func:`_nuisance_gain`, ``const + 1/2 b'A0^-1 b`` with
     ``b = b0 - gain (WB)'u`` and ``A0 = B'WB + S^-1``, plus the dependent columns' ``C``
-    (``cols[m T:(m + 1) T]``, counts per unit amplitude, priors ``N(mean_m, std_m^2)``),
-    joined by the Schur complement of ``A0`` (docs/model.md, N.7): with ``V = B'WC``,
-    ``Sigma = C'WC + diag(1/std^2) - V'A0^-1 V`` and ``e = C'W(y - gain u) + mean/std^2 -
-    V'A0^-1 b``, ``1/2 e'Sigma^-1 e - 1/2 log|Sigma| - sum_m (1/2 mean_m^2/std_m^2 + log
-    std_m)``. With no fixed columns (``J = 0``) ``const`` is 0. ``work`` holds at least
-    ``3 J`` floats.
+    (``cols[a T:(a + 1) T]``, counts per unit amplitude, priors ``N(m_a, s_a^2)``),
+    joined by the Schur complement of ``A0`` (docs/model.md, N.6): with ``V = B'WC``,
+    ``Sigma = C'WC + diag(1/s^2) - V'A0^-1 V`` and ``e = C'W(y - gain u) + m/s^2 -
+    V'A0^-1 b``, ``1/2 e'Sigma^-1 e - 1/2 log|Sigma| - sum_a (1/2 m_a^2/s_a^2 + log s_a)``
+    (``Sigma`` by its Cholesky factor). With no fixed columns (``J = 0``) ``const`` is 0.
+    ``work`` holds at least ``8 J + 21`` floats.
     """
     J = b0.shape[0]
     T = model.shape[0]
     bb = work[:J]
-    v0 = work[J : 2 * J]
-    v1 = work[2 * J : 3 * J]
-    c0 = cols[:T]
-    c1 = cols[T : 2 * T]
-    s00 = 0.0
-    s01 = 0.0
-    s11 = 0.0
-    e0 = 0.0
-    e1 = 0.0
+    ab = work[J : 2 * J]
+    V = work[2 * J : 5 * J]  # V[j, a] at 3 j + a
+    AV = work[5 * J : 8 * J]
+    S = work[8 * J : 8 * J + 9]  # S[a, b] at 3 a + b
+    E = work[8 * J + 9 : 8 * J + 12]
+    Lc = work[8 * J + 12 : 8 * J + 21]
+    for i in range(9):
+        S[i] = 0.0
+        Lc[i] = 0.0
+    for a in range(3):
+        E[a] = 0.0
     for t in range(T):
         r = w[t] * (y[t] - gain * model[t])
-        a = c0[t]
-        s00 += w[t] * a * a
-        e0 += a * r
-        if M > 1:
-            b = c1[t]
-            s01 += w[t] * a * b
-            s11 += w[t] * b * b
-            e1 += b * r
+        for a in range(M):
+            ca = cols[a * T + t]
+            E[a] += ca * r
+            wca = w[t] * ca
+            for b in range(a + 1):
+                S[3 * a + b] += wca * cols[b * T + t]
     for j in range(J):
         acc_u = 0.0
-        acc_0 = 0.0
-        acc_1 = 0.0
         for t in range(T):
             acc_u += bw[j, t] * model[t]
-            acc_0 += bw[j, t] * c0[t]
-            if M > 1:
-                acc_1 += bw[j, t] * c1[t]
         bb[j] = b0[j] - gain * acc_u
-        v0[j] = acc_0
-        v1[j] = acc_1
+        for a in range(M):
+            acc = 0.0
+            for t in range(T):
+                acc += bw[j, t] * cols[a * T + t]
+            V[3 * j + a] = acc
     q = 0.0  # b'A0^-1 b
     for i in range(J):
         row_b = 0.0
-        row_0 = 0.0
-        row_1 = 0.0
         for j in range(J):
             row_b += a_inv[i, j] * bb[j]
-            row_0 += a_inv[i, j] * v0[j]
-            row_1 += a_inv[i, j] * v1[j]
+        ab[i] = row_b
         q += bb[i] * row_b
-        e0 -= v0[i] * row_b  # v0'A0^-1 b
-        s00 -= v0[i] * row_0
-        if M > 1:
-            e1 -= v1[i] * row_b
-            s01 -= v1[i] * row_0
-            s11 -= v1[i] * row_1
-    p0 = 1.0 / (std0 * std0)
-    s00 += p0
-    e0 += mean0 * p0
-    out = const + 0.5 * q - 0.5 * mean0 * mean0 * p0 - math.log(std0)
-    if M == 1:
-        return out + 0.5 * e0 * e0 / s00 - 0.5 * math.log(s00)
-    p1 = 1.0 / (std1 * std1)
-    s11 += p1
-    e1 += mean1 * p1
-    det = s00 * s11 - s01 * s01
-    quad = (s11 * e0 * e0 - 2.0 * s01 * e0 * e1 + s00 * e1 * e1) / det
-    return out + 0.5 * quad - 0.5 * math.log(det) - 0.5 * mean1 * mean1 * p1 - math.log(std1)
+        for a in range(M):
+            acc = 0.0
+            for j in range(J):
+                acc += a_inv[i, j] * V[3 * j + a]
+            AV[3 * i + a] = acc
+    for a in range(M):
+        for i in range(J):
+            E[a] -= V[3 * i + a] * ab[i]
+        for b in range(a + 1):
+            acc = 0.0
+            for i in range(J):
+                acc += V[3 * i + a] * AV[3 * i + b]
+            S[3 * a + b] -= acc
+    out = const + 0.5 * q
+    for a in range(M):
+        m = m0 if a == 0 else (m1 if a == 1 else m2)
+        sd = s0 if a == 0 else (s1 if a == 1 else s2)
+        p = 1.0 / (sd * sd)
+        S[3 * a + a] += p
+        E[a] += m * p
+        out -= 0.5 * m * m * p + math.log(sd)
+    # Cholesky S = L L' (lower triangle of S), then 1/2 |L^-1 E|^2 - sum log L_aa
+    for a in range(M):
+        for b in range(a + 1):
+            acc = S[3 * a + b]
+            for c in range(b):
+                acc -= Lc[3 * a + c] * Lc[3 * b + c]
+            if a == b:
+                Lc[3 * a + a] = math.sqrt(acc)
+            else:
+                Lc[3 * a + b] = acc / Lc[3 * b + b]
+    for a in range(M):
+        acc = E[a]
+        for c in range(a):
+            acc -= Lc[3 * a + c] * E[c]
+        E[a] = acc / Lc[3 * a + a]  # forward substitution in place
+        out += 0.5 * E[a] * E[a] - math.log(Lc[3 * a + a])
+    return out
+
+
+#: Rays across the wedge at which the facet-following band samples a facet's distance.
+BAND_RAYS = 3
+
+
+@numba.njit(cache=True)
+def _band_add(out, d, r, weight):
+    """``out += weight table(r)``: the band table interpolated linearly at distance ``r``,
+    over the two entries' nonzero span only."""
+    D = d.band_table.shape[0]
+    x = (r - d.band_r0) / d.band_step
+    if x <= 0.0:
+        j0, f = 0, 0.0
+    elif x >= D - 1:
+        j0, f = D - 2, 1.0
+    else:
+        j0 = int(x)
+        f = x - j0
+    lo = min(d.band_lo[j0], d.band_lo[j0 + 1])
+    hi = max(d.band_hi[j0], d.band_hi[j0 + 1])
+    a = (1.0 - f) * weight
+    b = f * weight
+    for t in range(lo, hi):
+        out[t] += a * d.band_table[j0, t] + b * d.band_table[j0 + 1, t]
+
+
+@numba.njit(cache=True)
+def _band_column(out, d, k, phys, nk):
+    """The facet-following relay band's column of wedge ``k`` into ``out`` (N.7b).
+
+    Each facet ``i`` (nearest distance ``u_i``, height ``eta_i``, albedo ``a_i``,
+    rotation ``phi_i``) is seen from the edge's base between the elevations ``e_lo =
+    max_j atan(eta_j / u_j)`` over the nearer facets ``j`` (which hide what lies below
+    their tops) and ``e_hi = atan(eta_i / u_i)``. It adds ``band_scale_k a_i`` times the
+    share of the band's Gaussian in elevation between ``e_lo`` and ``e_hi``, times the
+    mean over ``BAND_RAYS`` rays across the wedge (``delta`` at the midpoints of equal
+    parts of ``[-g, g]``) of ``r table(r)``, ``r = v / cos(delta - phi)`` the facet's
+    distance along the ray (``v`` its foot distance, (M1)): the band's light of the
+    facet's strip across the wedge, as of a plane facing the edge at each ray's distance.
+    Zero without facets.
+    """
+    T = out.shape[0]
+    for t in range(T):
+        out[t] = 0.0
+    s2 = math.sqrt(2.0) * d.band_w
+    g = d.model_half_angle_rad[k]
+    for i in range(nk):
+        u = phys[i, 0]
+        e_hi = math.atan2(phys[i, 1], u)
+        e_lo = 0.0
+        for j in range(nk):
+            if phys[j, 0] < u or (phys[j, 0] == u and j < i):
+                e_lo = max(e_lo, math.atan2(phys[j, 1], phys[j, 0]))
+        if e_hi <= e_lo:
+            continue
+        share = 0.5 * (math.erf((e_hi - d.band_e0) / s2) - math.erf((e_lo - d.band_e0) / s2))
+        if share <= 0.0:
+            continue
+        phi = phys[i, 3]
+        excess = abs(phi) - g
+        v = u * math.cos(excess) if excess > 0.0 else u
+        weight = d.band_scale[k] * phys[i, 2] * share / BAND_RAYS
+        for m in range(BAND_RAYS):
+            delta = g * (2.0 * m + 1.0 - BAND_RAYS) / BAND_RAYS
+            r = v / math.cos(delta - phi)
+            _band_add(out, d, r, weight * r)
 
 
 @numba.njit(cache=True)
@@ -393,18 +501,20 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
     )
     J = d.nuis_b0.shape[1] if d.nuis_b0.shape[0] > 0 else 0
     # the forward model is done with ``work``: its head is free scratch here, its last
-    # ``2 T`` values (kernels.work_size) hold the columns that depend on the facets
-    if d.tail_std > 0.0 or d.occl_std > 0.0:
+    # ``3 T`` values (kernels.work_size) hold the columns that depend on the facets
+    if d.tail_std > 0.0 or d.occl_std > 0.0 or d.band_std > 0.0:
         T = model.shape[0]
         W = work.shape[0]
-        cols = work[W - 2 * T : W]
+        cols = work[W - MAX_DEPENDENT * T : W]
         M = 0
-        m0, s0, m1, s1 = 0.0, 1.0, 0.0, 1.0
+        pm = (0.0, 0.0, 0.0)
+        ps = (1.0, 1.0, 1.0)
         if d.tail_std > 0.0:
             tail_into(cols[:T], model, d.tail_decay, d.tail_efficiency)
             for t in range(T):
                 cols[t] *= d.gain
-            m0, s0 = d.tail_mean, d.tail_std
+            pm = (d.tail_mean, pm[1], pm[2])
+            ps = (d.tail_std, ps[1], ps[2])
             M = 1
         if d.occl_std > 0.0:
             col = cols[M * T : (M + 1) * T]
@@ -418,15 +528,25 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
                 d.first_bin_s,
                 d.bin_width_s,
                 d.irf,
-                work[: W - 2 * T],
+                work[: W - MAX_DEPENDENT * T],
             )
             gated = d.tail_efficiency.shape[0] == T
             for t in range(T):
                 col[t] *= d.gain * (d.tail_efficiency[t] if gated else 1.0)
+            pm = (pm[0], d.occl_mean, pm[2]) if M == 1 else (d.occl_mean, pm[1], pm[2])
+            ps = (ps[0], d.occl_std, ps[2]) if M == 1 else (d.occl_std, ps[1], ps[2])
+            M += 1
+        if d.band_std > 0.0:
+            _band_column(cols[M * T : (M + 1) * T], d, k, phys, nk)
             if M == 0:
-                m0, s0 = d.occl_mean, d.occl_std
+                pm = (d.band_mean, pm[1], pm[2])
+                ps = (d.band_std, ps[1], ps[2])
+            elif M == 1:
+                pm = (pm[0], d.band_mean, pm[2])
+                ps = (ps[0], d.band_std, ps[2])
             else:
-                m1, s1 = d.occl_mean, d.occl_std
+                pm = (pm[0], pm[1], d.band_mean)
+                ps = (ps[0], ps[1], d.band_std)
             M += 1
         if J > 0:
             bw, a_inv, b0, const = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k]
@@ -443,10 +563,12 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
             d.inv_var[k],
             cols,
             M,
-            m0,
-            s0,
-            m1,
-            s1,
+            pm[0],
+            ps[0],
+            pm[1],
+            ps[1],
+            pm[2],
+            ps[2],
             work,
         )
     elif J > 0:
@@ -638,7 +760,7 @@ class Posterior:
             )
         mean = self.wedge_model(k, rows, ceiling_height_m, ceiling_albedo)
         d = self.data
-        if d.num_nuisance == 0 and d.tail_std == 0 and d.occl_std == 0:
+        if d.num_nuisance == 0 and d.tail_std == 0 and d.occl_std == 0 and d.band_std == 0:
             return self._skellam(k, mean)
         # Nuisance amplitudes profiled at their conditional (Gaussian-approximation)
         # posterior mean; their Gaussian log prior is added (docs/model.md, N.5).
@@ -684,6 +806,12 @@ class Posterior:
             basis.append(self.occluded_ceiling(k, rows, ceiling_height_m, ceiling_albedo))
             mu.append(d.occl_mean)
             std.append(d.occl_std)
+        if d.band_std > 0:
+            if rows is None:
+                raise ValueError("the facet-following relay band needs the wedge's facet rows")
+            basis.append(self.band_column(k, rows, ceiling_height_m))
+            mu.append(d.band_mean)
+            std.append(d.band_std)
         if not basis:
             return np.zeros((0, d.num_bins)), np.zeros(0), np.zeros(0)
         return np.array(basis), np.array(mu), np.array(std)
@@ -722,6 +850,26 @@ class Posterior:
         )
         eff = d.tail_efficiency if d.tail_efficiency.shape[0] == d.num_bins else 1.0
         return col * d.gain * eff
+
+    def band_column(self, k: int, rows: np.ndarray, ceiling_height_m: float) -> np.ndarray:
+        """Wedge ``k``'s facet-following relay-band column (docs/model.md, N.7), counts per
+        unit amplitude, for the facets ``rows`` (transformed, (m, 4)); ndarray (T,)."""
+        d = self.data
+        rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
+        nk = rows.shape[0]
+        phys = np.zeros((max(nk, 1), 4))
+        to_physical(
+            rows,
+            nk,
+            ceiling_height_m,
+            d.min_range_m,
+            d.range_step_m,
+            self.prior.orientation_max_rad,
+            phys,
+        )
+        col = np.zeros(d.num_bins)
+        _band_column(col, d, k, phys, nk)
+        return col
 
     def _amplitudes(self, k, mean, basis, mu, std) -> np.ndarray:
         """``A^-1 (B'W (y - mean) + S^-1 mu)``, ``A = B'WB + S^-1`` (the posterior mean)."""
@@ -808,7 +956,7 @@ class Posterior:
         """Per-wedge chi^2, degrees of freedom and normalised residuals of ``state``."""
         d = self.data
         L, T = d.y.shape
-        J = d.num_nuisance + (1 if d.tail_std > 0 else 0) + (1 if d.occl_std > 0 else 0)
+        J = d.num_nuisance + sum(1 for x in (d.tail_std, d.occl_std, d.band_std) if x > 0)
         chi2, dof = np.zeros(L), np.zeros(L)
         resid, beta = np.zeros((L, T)), np.zeros((L, J))
         for k in range(L):

@@ -141,7 +141,17 @@ class ReconstructionSettings:
     occluded_ceiling_prior_mean, occluded_ceiling_prior_std : float
         Gaussian prior of the amplitude.
     relay_band_prior_std : float
-        Prior std of the amplitude (relative to the first return's peak).
+        Prior std of the fixed column's amplitude (relative to the first return's peak).
+    relay_band_follows_facets : bool
+        Compute the band from the sampled facets (each facet's light in the band, as far
+        as it shows above the nearer ones; its amplitude the relay lobe's gain) instead
+        of a fixed column at the first-return range read off the data at setup
+        (docs/model.md, N.7b). Off by default: on all nine 2020 files it fits better
+        (chi^2/dof -0.003..-0.014, seeds 0-3) and the staircase's survey score rises, but
+        on the simulated L-room one wedge fewer of 44 is recovered (negative gains pull
+        facets nearer), below the simulations' 90 % floor.
+    relay_band_gain_prior_std : float
+        Prior std of the band's gain when it follows the facets (prior mean 0).
 
     Prior (marked point process, docs/inference.md section 3)
     ------------------------------------------------------
@@ -267,6 +277,8 @@ class ReconstructionSettings:
     relay_band_elevation_deg: float = 18.0
     relay_band_width_deg: float = 4.0
     relay_band_prior_std: float = 1.0
+    relay_band_follows_facets: bool = False
+    relay_band_gain_prior_std: float = 1.0
     occluded_ceiling: bool = False
     occluded_ceiling_prior_mean: float = 0.0
     occluded_ceiling_prior_std: float = 0.5
@@ -422,6 +434,7 @@ class ReconstructionSettings:
             "visible_shift",
             "interreflection",
             "relay_band",
+            "relay_band_follows_facets",
             "occluded_ceiling",
             "visible_facets_only",
             "tempered_wedge_guided",
@@ -453,6 +466,7 @@ class ReconstructionSettings:
             "interreflection_length_m",
             "interreflection_prior_std",
             "relay_band_prior_std",
+            "relay_band_gain_prior_std",
             "occluded_ceiling_prior_std",
         ):
             value = getattr(self, key)
@@ -509,8 +523,9 @@ class ReconstructionSettings:
 
     @property
     def relay_band_params(self) -> tuple[float, float, float] | None:
-        """``(elevation_deg, width_deg, prior_std)`` of the relay band, or None if off."""
-        if not self.relay_band:
+        """``(elevation_deg, width_deg, prior_std)`` of the relay band as a fixed column, or
+        None if off or following the facets (``relay_band_follows_facets``)."""
+        if not self.relay_band or self.relay_band_follows_facets:
             return None
         return (self.relay_band_elevation_deg, self.relay_band_width_deg, self.relay_band_prior_std)
 

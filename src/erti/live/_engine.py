@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from erti.inference.assemble import facet_light_diagnostics
-from erti.inference.init import _ceiling_fit_score, tail_fields, wall_templates
+from erti.inference.init import _ceiling_fit_score, band_fields, tail_fields, wall_templates
 from erti.inference.levels import build_moves, build_posterior
 from erti.inference.nuisance import build_nuisance, gate_efficiency, marginal_terms
 from erti.inference.posterior import LevelData, Posterior
@@ -69,6 +69,12 @@ class Run(NamedTuple):
     trace_log_posterior: np.ndarray
     trace_num_facets: np.ndarray
     acceptance: dict
+
+
+def relay_band_fields(settings, centres_m, irf, efficiency, gain, half_angle_rad) -> dict:
+    """The facet-following relay band's :class:`LevelData` fields, as the batch level setup
+    makes them (:func:`erti.inference.init.band_fields`; empty unless it is on)."""
+    return band_fields(settings, centres_m, irf, efficiency, gain, half_angle_rad)
 
 
 def level_data(**fields) -> LevelData:
@@ -222,6 +228,7 @@ def nuisance_fields(counts, y, inv_var, gate, centres_m, bin_width_s, irf, setti
         relay_band=s.relay_band_params,
     )
     bw_, a_inv, b0, const = marginal_terms(nuis.basis, nuis.prior_mean, nuis.prior_std, y, inv_var)
+    eff = gate_efficiency(counts, gate, centres_m)
     return {
         "nuis_basis": np.ascontiguousarray(nuis.basis),
         "nuis_bw": bw_,
@@ -231,5 +238,5 @@ def nuisance_fields(counts, y, inv_var, gate, centres_m, bin_width_s, irf, setti
         "nuis_mean": np.ascontiguousarray(nuis.prior_mean),
         "nuis_std": np.ascontiguousarray(nuis.prior_std),
         "fixed": np.einsum("lj,ljt->lt", nuis.prior_mean, nuis.basis),
-        **tail_fields(bin_width_s, s, gate_efficiency(counts, gate, centres_m)),
+        **tail_fields(bin_width_s, s, eff),
     }

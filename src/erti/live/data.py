@@ -225,6 +225,11 @@ class LiveData:
         upper = np.array([self.counts[k + 1] for k in idx], np.int64)
         nuis = self.nuisance(lo, hi)
         nuis.pop("fixed")
+        nuis.update(
+            _engine.relay_band_fields(
+                self.settings, self.centres_m, self.irf, nuis["tail_efficiency"], self.gain, half
+            )
+        )
         return _engine.level_data(
             **nuis,
             y=np.ascontiguousarray([self.y[k] for k in idx], dtype=float),

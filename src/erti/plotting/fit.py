@@ -130,7 +130,8 @@ def nuisance_part(
         gain=float(result.model["gain"]),
         ceiling=(result.ceiling.height_m, result.ceiling.albedo),
     )
-    fixed = [n for n in names if n not in ("interreflection", "occluded_ceiling")]
+    dependent = ("interreflection", "occluded_ceiling", *(("relay_band",) if data.band_std else ()))
+    fixed = [n for n in names if n not in dependent]
     if guess.nuisance is None or list(guess.nuisance.names) != fixed:
         return None
     out = np.zeros(data.y.shape)
@@ -164,6 +165,23 @@ def nuisance_part(
         eff = data.tail_efficiency if data.tail_efficiency.shape[0] == data.num_bins else 1.0
         hidden = free - (full - walls)
         out += zeta[:, None] * data.gain * eff * hidden
+    if "relay_band" in names and data.band_std:
+        # N.7, following the facets: the column of the result's facets, as the likelihood's
+        from erti.inference.levels import build_posterior
+        from erti.inference.transforms import transformed_rows
+
+        amp = np.asarray(means["relay_band"], dtype=float)
+        if amp.shape[0] != out.shape[0]:
+            return None
+        post = build_posterior(data, settings)
+        for k, w in enumerate(result.wedges):
+            phys = [
+                [f.distance_m, f.height_m, f.albedo, f.orientation_rad]
+                for f in result.facets
+                if f.wedge == w.index
+            ]
+            rows = transformed_rows(np.array(phys, dtype=float).reshape(-1, 4), post.grid)
+            out[k] += amp[k] * post.band_column(k, rows, result.ceiling.height_m)
     return out
 
 
