@@ -8,7 +8,8 @@ the setup estimates (pedestal fraction, late-light onset and exponent, visible d
 the scan). ``--json OUT`` also writes the table as JSON. ``--windows`` also prints where
 the remaining excess chi^2 lies: per range window, ``sum (z^2 - 1)`` over the gated bins
 of the normalised residuals (from the samples file's ``fit`` group) and the part coherent
-across wedges, ``sum_t (sum_k z_kt)^2 / L - 1``. ``--by-wedge`` prints where it lies by
+across wedges, ``sum_t (sum_k z_kt)^2 / L - 1``; and its share within -0.1..+0.4 m of each
+wedge's nearest facet (the first returns). ``--by-wedge`` prints where it lies by
 wedge: ``chi2_k - dof_k`` summed, the open side's share (wedges 0-7) and the six largest.
 
 Run from the repo root: ``.venv/bin/python studies/nuisance_evidence.py [FILES...]``.
@@ -64,10 +65,33 @@ VARIANTS = {
     "default-band": {"relay_band": False},
     "default+occl": {"occluded_ceiling": True},
     "default-occl": {"occluded_ceiling": False},
+    "band-facets": {"relay_band_follows_facets": True},
+    "band-fixed": {"relay_band_follows_facets": False},
 }
 
 
 WINDOWS_M = (0.6, 0.9, 1.05, 1.5, 2.5, 3.0, 3.1, 3.75, 3.95, 4.6, 7.5)
+
+
+#: The window about each wedge's nearest facet counted as its first return (m).
+FIRST_RETURN_M = (-0.1, 0.4)
+
+
+def first_return_share(samples: Path, nearest_m: dict[int, float]) -> tuple[float, float]:
+    """Excess chi^2 ``sum (z^2 - 1)`` within ``FIRST_RETURN_M`` of each wedge's nearest
+    facet (``nearest_m``: row index -> range), and over all gated bins."""
+    import h5py
+
+    with h5py.File(samples, "r") as f:
+        z = f["fit/residuals"][()].astype(float)
+        r = f["fit/range_m"][()]
+    gate = z != 0
+    total = float(((z**2 - 1) * gate).sum())
+    near = 0.0
+    for k, d in nearest_m.items():
+        sel = gate[k] & (r >= d + FIRST_RETURN_M[0]) & (r < d + FIRST_RETURN_M[1])
+        near += float((z[k][sel] ** 2 - 1).sum())
+    return near, total
 
 
 def excess_by_window(samples: Path) -> list[tuple[float, float, float, float]]:
@@ -115,6 +139,12 @@ def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra)
         samples = Path(tmp) / "samples.h5" if windows else None
         rec = reconstruct(meas, s, seed=seed, samples_path=samples)
         table = excess_by_window(samples) if windows else []
+        rows = {w.index: i for i, w in enumerate(rec.wedges)}
+        nearest: dict[int, float] = {}
+        for f in rec.facets:
+            i = rows[f.wedge]
+            nearest[i] = min(nearest.get(i, math.inf), f.distance_m)
+        first = first_return_share(samples, nearest) if windows else (math.nan, math.nan)
     survey = ""
     if path.name.startswith("staircase"):
         t = _truth_scores(rec, staircase_truth(DATA))
@@ -138,6 +168,7 @@ def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra)
         "survey": survey,
         "nuisance": rec.model["nuisance"],
         "windows": table,
+        "first_return_excess": first,
     }
 
 
@@ -184,6 +215,13 @@ def main(argv=None) -> None:
             )
             if args.by_wedge:
                 print("    " + wedge_excess_line(np.array(r["wedge_excess"])))
+            if r["windows"]:
+                near, all_ = r["first_return_excess"]
+                print(
+                    f"    first returns ({FIRST_RETURN_M[0]:+.1f}..{FIRST_RETURN_M[1]:+.1f} m of "
+                    f"each wedge's nearest facet): excess {near:.0f} of {all_:.0f} "
+                    f"({100 * near / all_:.0f} %)"
+                )
             total = sum(w[2] for w in r["windows"]) or 1.0
             for lo, hi, ex, coh in r["windows"]:
                 print(
