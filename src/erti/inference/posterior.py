@@ -260,6 +260,60 @@ _NO_AINV = np.zeros((0, 0))
 _NO_B0 = np.zeros(0)
 
 
+@numba.njit(cache=True, fastmath=True)
+def _nuisance_and_tail_gain(
+    bw, a_inv, b0, const, model, gain, y, w, decay, eff, t_mean, t_std, work
+):
+    """The nuisance terms' part of the log-likelihood with the interreflection tail.
+
+    The fixed columns' part as in :func:`_nuisance_gain`, ``const + 1/2 b'A0^-1 b`` with
+    ``b = b0 - gain (WB)'u`` and ``A0 = B'WB + S^-1``, plus the tail's (N.6-N.7): its column
+    ``c = e gain kappa * u`` depends on the facets, so it joins ``B`` here, per evaluation,
+    by the Schur complement of ``A0``: ``1/2 (beta_c - v'A0^-1 b)^2 / sigma - 1/2 log sigma
+    - 1/2 t_mean^2 / t_std^2 - log t_std`` with ``v = B'Wc``, ``sigma = c'Wc + 1/t_std^2 -
+    v'A0^-1 v`` and ``beta_c = c'W(y - gain u) + t_mean / t_std^2``. With no fixed columns
+    (``J = 0``) ``const`` is 0. ``work`` holds at least ``2 J + T`` floats.
+    """
+    J = b0.shape[0]
+    T = model.shape[0]
+    bb = work[:J]
+    v = work[J : 2 * J]
+    c = work[2 * J : 2 * J + T]
+    tail_into(c, model, decay, eff)
+    cwc = 0.0
+    cwr = 0.0
+    for t in range(T):
+        gc = gain * c[t]
+        c[t] = gc
+        cwc += w[t] * gc * gc
+        cwr += w[t] * gc * (y[t] - gain * model[t])
+    for j in range(J):
+        acc_u = 0.0
+        acc_c = 0.0
+        for t in range(T):
+            acc_u += bw[j, t] * model[t]
+            acc_c += bw[j, t] * c[t]
+        bb[j] = b0[j] - gain * acc_u
+        v[j] = acc_c
+    q = 0.0  # b'A0^-1 b
+    vab = 0.0  # v'A0^-1 b
+    vav = 0.0  # v'A0^-1 v
+    for i in range(J):
+        row_b = 0.0
+        row_v = 0.0
+        for j in range(J):
+            row_b += a_inv[i, j] * bb[j]
+            row_v += a_inv[i, j] * v[j]
+        q += bb[i] * row_b
+        vab += v[i] * row_b
+        vav += v[i] * row_v
+    prec = 1.0 / (t_std * t_std)
+    sigma = cwc + prec - vav
+    e = cwr + t_mean * prec - vab
+    tail = 0.5 * e * e / sigma - 0.5 * math.log(sigma) - 0.5 * t_mean * t_mean * prec
+    return const + 0.5 * q + tail - math.log(t_std)
+
+
 #: Most columns that depend on the facets (the tail, the occluded ceiling, the relay band).
 MAX_DEPENDENT = 3
 
@@ -502,7 +556,28 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
     J = d.nuis_b0.shape[1] if d.nuis_b0.shape[0] > 0 else 0
     # the forward model is done with ``work``: its head is free scratch here, its last
     # ``3 T`` values (kernels.work_size) hold the columns that depend on the facets
-    if d.tail_std > 0.0 or d.occl_std > 0.0 or d.band_std > 0.0:
+    if d.tail_std > 0.0 and d.occl_std == 0.0 and d.band_std == 0.0:
+        # the tail alone (the default): its own fused pass (docs/model.md, Speed)
+        if J > 0:
+            bw, a_inv, b0, const = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k]
+        else:
+            bw, a_inv, b0, const = _NO_BW, _NO_AINV, _NO_B0, 0.0
+        ll += _nuisance_and_tail_gain(
+            bw,
+            a_inv,
+            b0,
+            const,
+            model,
+            d.gain,
+            d.y[k],
+            d.inv_var[k],
+            d.tail_decay,
+            d.tail_efficiency,
+            d.tail_mean,
+            d.tail_std,
+            work,
+        )
+    elif d.tail_std > 0.0 or d.occl_std > 0.0 or d.band_std > 0.0:
         T = model.shape[0]
         W = work.shape[0]
         cols = work[W - MAX_DEPENDENT * T : W]
