@@ -18,7 +18,7 @@ import pytest
 from test_occluded_ceiling import CEILING, ROWS, L, T, _data, _dense, _physical
 
 from erti.errors import ErtiError
-from erti.inference.nuisance import band_table, band_transient, band_transients
+from erti.inference.nuisance import band_spans, band_table, band_transient, band_transients
 from erti.inference.run import build_posterior
 from erti.inference.settings import ReconstructionSettings
 
@@ -48,11 +48,13 @@ def test_table_entries_are_blurred_gated_columns():
 def _with_band(d, rng):
     r = 0.5 * 299792458.0 * (d.first_bin_s + d.bin_width_s * (np.arange(T) + 0.5))
     table, r0, step = band_table(r, d.irf, d.tail_efficiency, E0, W)
-    nz = table != 0
+    lo, hi = band_spans(table)
+    assert np.all(table[np.arange(T)[None, :] < lo[:, None]] == 0)  # the spans hold it all
+    assert np.all(table[np.arange(T)[None, :] >= hi[:, None]] == 0)
     return d._replace(
         band_table=table,
-        band_lo=np.where(nz.any(1), nz.argmax(1), 0).astype(np.int64),
-        band_hi=np.where(nz.any(1), T - nz[:, ::-1].argmax(1), 0).astype(np.int64),
+        band_lo=lo,
+        band_hi=hi,
         band_r0=r0,
         band_step=step,
         band_e0=math.radians(E0),

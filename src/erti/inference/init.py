@@ -28,6 +28,7 @@ from erti.errors import ErtiError
 from erti.forward import gaussian_irf, model_into, wedge_transient, work_size
 from erti.inference.nuisance import (
     NuisanceBasis,
+    band_spans,
     band_table,
     box_steps,
     build_nuisance,
@@ -257,13 +258,13 @@ def band_fields(settings, centres_m, irf, efficiency, gain, half_angle_rad) -> d
     table, r0, step = band_table(
         centres_m, irf, efficiency, s.relay_band_elevation_deg, s.relay_band_width_deg
     )
-    nonzero = table != 0
-    lo = np.where(nonzero.any(axis=1), nonzero.argmax(axis=1), 0)
-    hi = np.where(nonzero.any(axis=1), table.shape[1] - nonzero[:, ::-1].argmax(axis=1), 0)
+    if table.shape[0] < 2:  # an axis shorter than two table steps: nothing to follow
+        return {}
+    lo, hi = band_spans(table)
     return {
         "band_table": table,
-        "band_lo": np.ascontiguousarray(lo, dtype=np.int64),
-        "band_hi": np.ascontiguousarray(hi, dtype=np.int64),
+        "band_lo": lo,
+        "band_hi": hi,
         "band_r0": float(r0),
         "band_step": float(step),
         "band_e0": math.radians(s.relay_band_elevation_deg),

@@ -33,6 +33,7 @@ __all__ = [
     "LATE_EXPONENT_BOUNDS",
     "PRE_HIDDEN_WINDOW_M",
     "NuisanceBasis",
+    "band_spans",
     "band_table",
     "band_transients",
     "box_steps",
@@ -437,6 +438,16 @@ def band_table(
     # is nonzero on a short span only (the likelihood loops over that span)
     table[table < BAND_TABLE_FLOOR * table.max(axis=1, keepdims=True)] = 0.0
     return np.ascontiguousarray(table), r0, BAND_TABLE_STEP_M
+
+
+def band_spans(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each table entry's nonzero span ``[lo, hi)`` of bins (int64 arrays of shape (D,);
+    ``lo = hi = 0`` for an all-zero entry)."""
+    nonzero = table != 0
+    any_ = nonzero.any(axis=1)
+    lo = np.where(any_, nonzero.argmax(axis=1), 0)
+    hi = np.where(any_, table.shape[1] - nonzero[:, ::-1].argmax(axis=1), 0)
+    return np.ascontiguousarray(lo, dtype=np.int64), np.ascontiguousarray(hi, dtype=np.int64)
 
 
 def _relay_band(y, inv_var, gate, centres_m, irf, elevation_deg, width_deg, prior_std, eff):
