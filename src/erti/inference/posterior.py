@@ -319,16 +319,15 @@ MAX_DEPENDENT = 3
 
 
 @numba.njit(cache=True, fastmath=True)
-def _nuisance_and_dependent_gain(
-    bw, a_inv, b0, const, model, gain, y, w, cols, M, m0, s0, m1, s1, m2, s2, work
-):
+def _nuisance_and_dependent_gain(bw, a_inv, b0, const, model, gain, y, w, cols, M, prior, work):
     """The nuisance terms' part of the log-likelihood with ``M`` (1 to 3) columns that
     depend on the facets (the interreflection tail N.6, the occluded ceiling N.8, the
     facet-following relay band N.7).
 
     The fixed columns' part as in :func:`_nuisance_gain`, ``const + 1/2 b'A0^-1 b`` with
     ``b = b0 - gain (WB)'u`` and ``A0 = B'WB + S^-1``, plus the dependent columns' ``C``
-    (``cols[a T:(a + 1) T]``, counts per unit amplitude, priors ``N(m_a, s_a^2)``),
+    (``cols[a T:(a + 1) T]``, counts per unit amplitude, priors ``N(m_a, s_a^2)`` with
+    ``m_a = prior[a]``, ``s_a = prior[MAX_DEPENDENT + a]``),
     joined by the Schur complement of ``A0`` (docs/model.md, N.6): with ``V = B'WC``,
     ``Sigma = C'WC + diag(1/s^2) - V'A0^-1 V`` and ``e = C'W(y - gain u) + m/s^2 -
     V'A0^-1 b``, ``1/2 e'Sigma^-1 e - 1/2 log|Sigma| - sum_a (1/2 m_a^2/s_a^2 + log s_a)``
@@ -389,8 +388,8 @@ def _nuisance_and_dependent_gain(
             S[3 * a + b] -= acc
     out = const + 0.5 * q
     for a in range(M):
-        m = m0 if a == 0 else (m1 if a == 1 else m2)
-        sd = s0 if a == 0 else (s1 if a == 1 else s2)
+        m = prior[a]
+        sd = prior[MAX_DEPENDENT + a]
         p = 1.0 / (sd * sd)
         S[3 * a + a] += p
         E[a] += m * p
@@ -412,6 +411,27 @@ def _nuisance_and_dependent_gain(
         E[a] = acc / Lc[3 * a + a]  # forward substitution in place
         out += 0.5 * E[a] * E[a] - math.log(Lc[3 * a + a])
     return out
+
+
+@numba.njit(cache=True)
+def _occluded_column(out, d, k, phys, nk, ceil_h, ceil_a, work):
+    """The occluded ceiling's column of wedge ``k`` into ``out`` (N.8): ``e(t) gain`` times
+    the ceiling's light hidden by the facets ``phys`` (physical rows), blurred."""
+    occluded_ceiling_into(
+        out,
+        phys,
+        nk,
+        ceil_h,
+        ceil_a,
+        d.model_half_angle_rad[k],
+        d.first_bin_s,
+        d.bin_width_s,
+        d.irf,
+        work,
+    )
+    gated = d.tail_efficiency.shape[0] == out.shape[0]
+    for t in range(out.shape[0]):
+        out[t] *= d.gain * (d.tail_efficiency[t] if gated else 1.0)
 
 
 #: Rays across the wedge at which the facet-following band samples a facet's distance.
@@ -581,70 +601,38 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
         T = model.shape[0]
         W = work.shape[0]
         cols = work[W - MAX_DEPENDENT * T : W]
+        # the columns in the order tail, occluded ceiling, band (the order of
+        # Posterior.nuisance_columns); their priors after them, below the columns
         M = 0
-        pm = (0.0, 0.0, 0.0)
-        ps = (1.0, 1.0, 1.0)
         if d.tail_std > 0.0:
             tail_into(cols[:T], model, d.tail_decay, d.tail_efficiency)
             for t in range(T):
                 cols[t] *= d.gain
-            pm = (d.tail_mean, pm[1], pm[2])
-            ps = (d.tail_std, ps[1], ps[2])
-            M = 1
+            M += 1
         if d.occl_std > 0.0:
             col = cols[M * T : (M + 1) * T]
-            occluded_ceiling_into(
-                col,
-                phys,
-                nk,
-                ceil_h,
-                ceil_a,
-                d.model_half_angle_rad[k],
-                d.first_bin_s,
-                d.bin_width_s,
-                d.irf,
-                work[: W - MAX_DEPENDENT * T],
-            )
-            gated = d.tail_efficiency.shape[0] == T
-            for t in range(T):
-                col[t] *= d.gain * (d.tail_efficiency[t] if gated else 1.0)
-            pm = (pm[0], d.occl_mean, pm[2]) if M == 1 else (d.occl_mean, pm[1], pm[2])
-            ps = (ps[0], d.occl_std, ps[2]) if M == 1 else (d.occl_std, ps[1], ps[2])
+            _occluded_column(col, d, k, phys, nk, ceil_h, ceil_a, work[: W - MAX_DEPENDENT * T])
             M += 1
         if d.band_std > 0.0:
             _band_column(cols[M * T : (M + 1) * T], d, k, phys, nk)
-            if M == 0:
-                pm = (d.band_mean, pm[1], pm[2])
-                ps = (d.band_std, ps[1], ps[2])
-            elif M == 1:
-                pm = (pm[0], d.band_mean, pm[2])
-                ps = (ps[0], d.band_std, ps[2])
-            else:
-                pm = (pm[0], pm[1], d.band_mean)
-                ps = (ps[0], ps[1], d.band_std)
             M += 1
+        prior = work[W - MAX_DEPENDENT * T - 2 * MAX_DEPENDENT : W - MAX_DEPENDENT * T]
+        a = 0
+        for present, mean, std in (
+            (d.tail_std > 0.0, d.tail_mean, d.tail_std),
+            (d.occl_std > 0.0, d.occl_mean, d.occl_std),
+            (d.band_std > 0.0, d.band_mean, d.band_std),
+        ):
+            if present:
+                prior[a] = mean
+                prior[MAX_DEPENDENT + a] = std
+                a += 1
         if J > 0:
             bw, a_inv, b0, const = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k]
         else:
             bw, a_inv, b0, const = _NO_BW, _NO_AINV, _NO_B0, 0.0
         ll += _nuisance_and_dependent_gain(
-            bw,
-            a_inv,
-            b0,
-            const,
-            model,
-            d.gain,
-            d.y[k],
-            d.inv_var[k],
-            cols,
-            M,
-            pm[0],
-            ps[0],
-            pm[1],
-            ps[1],
-            pm[2],
-            ps[2],
-            work,
+            bw, a_inv, b0, const, model, d.gain, d.y[k], d.inv_var[k], cols, M, prior, work
         )
     elif J > 0:
         ll += _nuisance_gain(
@@ -897,53 +885,20 @@ class Posterior:
         """Wedge ``k``'s occluded-ceiling column (docs/model.md, N.8), counts per unit
         amplitude: ``e(t) gain`` times the ceiling's light hidden by the facets ``rows``
         (transformed, (m, 4)), blurred. ndarray of shape (T,), a copy."""
-        d = self.data
-        rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
-        nk = rows.shape[0]
-        phys = np.zeros((max(nk, 1), 4))
-        to_physical(
-            rows,
-            nk,
-            ceiling_height_m,
-            d.min_range_m,
-            d.range_step_m,
-            self.prior.orientation_max_rad,
-            phys,
+        phys = physical_rows(rows, self.grid, ceiling_height_m)
+        col = np.zeros(self.data.num_bins)
+        work = np.zeros(work_size(self.data.num_bins, phys.shape[0] + 1))
+        _occluded_column(
+            col, self.data, k, phys, phys.shape[0], ceiling_height_m, ceiling_albedo, work
         )
-        col = np.zeros(d.num_bins)
-        occluded_ceiling_into(
-            col,
-            phys,
-            nk,
-            float(ceiling_height_m),
-            float(ceiling_albedo),
-            float(d.model_half_angle_rad[k]),
-            d.first_bin_s,
-            d.bin_width_s,
-            d.irf,
-            np.zeros(work_size(d.num_bins, nk + 1)),
-        )
-        eff = d.tail_efficiency if d.tail_efficiency.shape[0] == d.num_bins else 1.0
-        return col * d.gain * eff
+        return col
 
     def band_column(self, k: int, rows: np.ndarray, ceiling_height_m: float) -> np.ndarray:
         """Wedge ``k``'s facet-following relay-band column (docs/model.md, N.7), counts per
         unit amplitude, for the facets ``rows`` (transformed, (m, 4)); ndarray (T,)."""
-        d = self.data
-        rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 4)
-        nk = rows.shape[0]
-        phys = np.zeros((max(nk, 1), 4))
-        to_physical(
-            rows,
-            nk,
-            ceiling_height_m,
-            d.min_range_m,
-            d.range_step_m,
-            self.prior.orientation_max_rad,
-            phys,
-        )
-        col = np.zeros(d.num_bins)
-        _band_column(col, d, k, phys, nk)
+        phys = physical_rows(rows, self.grid, ceiling_height_m)
+        col = np.zeros(self.data.num_bins)
+        _band_column(col, self.data, k, phys, phys.shape[0])
         return col
 
     def _amplitudes(self, k, mean, basis, mu, std) -> np.ndarray:
