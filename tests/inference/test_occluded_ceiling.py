@@ -111,6 +111,20 @@ def _physical(rows):
     return out
 
 
+def _fixed_fields(basis, mu, std, y, inv_var) -> dict:
+    """The :class:`LevelData` fields of fixed nuisance columns ``basis`` (L, J, T)."""
+    bw, a_inv, b0, const = marginal_terms(basis, mu, std, y, inv_var)
+    return dict(
+        nuis_basis=basis,
+        nuis_bw=bw,
+        nuis_a_inv=a_inv,
+        nuis_b0=b0,
+        nuis_const=const,
+        nuis_mean=mu,
+        nuis_std=std,
+    )
+
+
 def _data(J: int, rng, *, tail: bool, occl: tuple[float, float]) -> LevelData:
     irf = gaussian_irf(1.0e-10, BIN_S)
     m = GAIN * wedge_transient(_physical(ROWS), CEILING, G, FIRST_BIN_S, BIN_S, T, irf)
@@ -123,20 +137,9 @@ def _data(J: int, rng, *, tail: bool, occl: tuple[float, float]) -> LevelData:
     mu = rng.uniform(-5.0, 10.0, size=(L, J))
     std = rng.uniform(1.0, 6.0, size=(L, J))
     y = m[None, :] + 30.0 * rng.standard_normal((L, T)) + 8.0
-    bw, a_inv, b0, const = marginal_terms(basis, mu, std, y, inv_var)
     bisectors = np.array([1.53, 1.40])
     eff = np.clip(np.minimum(np.arange(T) - 2.0, T - 4.0 - np.arange(T)) / 3.0, 0.0, 1.0)
-    fixed = {}
-    if J:
-        fixed = dict(
-            nuis_basis=basis,
-            nuis_bw=bw,
-            nuis_a_inv=a_inv,
-            nuis_b0=b0,
-            nuis_const=const,
-            nuis_mean=mu,
-            nuis_std=std,
-        )
+    fixed = _fixed_fields(basis, mu, std, y, inv_var) if J else {}
     return LevelData(
         y=y,
         inv_var=inv_var,
@@ -222,18 +225,8 @@ def test_fit_statistics_estimate_the_amplitude():
     inv_var = np.full((L, T), 1 / 0.04)
     basis = np.ones((L, 1, T))
     mu, std = np.full((L, 1), 5.0), np.full((L, 1), 3.0)
-    bw, a_inv, b0, const = marginal_terms(basis, mu, std, np.tile(y, (L, 1)), inv_var)
-    d = d._replace(
-        y=np.tile(y, (L, 1)),
-        inv_var=inv_var,
-        nuis_basis=basis,
-        nuis_bw=bw,
-        nuis_a_inv=a_inv,
-        nuis_b0=b0,
-        nuis_const=const,
-        nuis_mean=mu,
-        nuis_std=std,
-    )
+    Y = np.tile(y, (L, 1))
+    d = d._replace(y=Y, inv_var=inv_var, **_fixed_fields(basis, mu, std, Y, inv_var))
     post = build_posterior(d, ReconstructionSettings())
     F = np.zeros((L, post.capacity, 4))
     F[:, :2] = ROWS
@@ -254,6 +247,8 @@ def test_fit_statistics_estimate_the_amplitude():
         ("occluded_ceiling_prior_std", math.inf),
         ("occluded_ceiling_prior_mean", math.nan),
         ("occluded_ceiling_prior_mean", "half"),
+        ("occluded_ceiling_prior_std", 1e300),  # 1/std^2 would underflow to 0
+        ("occluded_ceiling_prior_mean", -1e9),
     ],
 )
 def test_settings_are_validated(key, value):

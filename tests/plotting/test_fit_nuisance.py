@@ -19,7 +19,7 @@ from erti.inference.run import build_posterior
 from erti.inference.settings import ReconstructionSettings
 from erti.inference.transforms import transformed_rows
 from erti.measurement import Measurement
-from erti.plotting.fit import model_transients, nuisance_part
+from erti.plotting.fit import model_transients, nuisance_part, wedge_rows
 from erti.reconstruction import CeilingEstimate, FacetEstimate, Reconstruction, WedgeInfo
 
 NUM_SPOTS, NUM_BINS, BIN_WIDTH_S, GAIN = 6, 700, 64e-12, 2.0e6
@@ -82,14 +82,7 @@ def test_nuisance_part_is_the_likelihoods_occluded_ceiling():
     data, _ = prepare_level(meas, s, gain=GAIN, ceiling=(2.8, 0.9))
     post = build_posterior(data, s)
     for k, w in enumerate(result.wedges):
-        phys = np.array(
-            [
-                [f.distance_m, f.height_m, f.albedo, f.orientation_rad]
-                for f in result.facets
-                if f.wedge == w.index
-            ]
-        )
-        rows = transformed_rows(phys, post.grid)
+        rows = transformed_rows(wedge_rows(result, w.index), post.grid)
         col = post.occluded_ceiling(k, rows, 2.8, 0.9)
         assert col.max() > 0  # the wall hides some ceiling in every wedge
         np.testing.assert_allclose(part[k], zeta[k] * col, rtol=1e-6, atol=1e-6 * col.max())
@@ -113,13 +106,6 @@ def test_nuisance_part_is_the_likelihoods_facet_following_band():
     data, _ = prepare_level(meas, s, gain=GAIN, ceiling=(2.8, 0.9))
     post = build_posterior(data, s)
     for k, w in enumerate(result.wedges):
-        phys = np.array(
-            [
-                [f.distance_m, f.height_m, f.albedo, f.orientation_rad]
-                for f in result.facets
-                if f.wedge == w.index
-            ]
-        )
-        col = post.band_column(k, transformed_rows(phys, post.grid), 2.8)
+        col = post.band_column(k, transformed_rows(wedge_rows(result, w.index), post.grid), 2.8)
         assert col.max() > 0
         np.testing.assert_allclose(part[k], gains[k] * col, rtol=1e-9, atol=1e-9 * col.max())

@@ -12,7 +12,7 @@ from erti.errors import ErtiError
 from erti.measurement import Measurement
 from erti.reconstruction import Reconstruction
 
-__all__ = ["model_transients", "nuisance_part", "plot_fit", "wedge_signals_for"]
+__all__ = ["model_transients", "nuisance_part", "plot_fit", "wedge_rows", "wedge_signals_for"]
 
 
 def wedge_signals_for(result: Reconstruction, measurement: Measurement):
@@ -45,6 +45,17 @@ def wedge_signals_for(result: Reconstruction, measurement: Measurement):
     return signals
 
 
+def wedge_rows(result: Reconstruction, wedge: int) -> np.ndarray:
+    """Facet rows ``[distance_m, height_m, albedo, orientation_rad]`` of the result's
+    wedge with index ``wedge`` (the forward model's physical rows), shape (m, 4)."""
+    rows = [
+        [f.distance_m, f.height_m, f.albedo, f.orientation_rad]
+        for f in result.facets
+        if f.wedge == wedge
+    ]
+    return np.asarray(rows, dtype=float).reshape(-1, 4)
+
+
 def model_transients(
     result: Reconstruction,
     first_bin_s: float,
@@ -75,13 +86,8 @@ def model_transients(
     ceiling = None if result.ceiling is None else (result.ceiling.height_m, result.ceiling.albedo)
     out = np.zeros((len(result.wedges), num_bins))
     for k, w in enumerate(result.wedges):
-        rows = [
-            [f.distance_m, f.height_m, f.albedo, f.orientation_rad]
-            for f in result.facets
-            if f.wedge == w.index
-        ]
         out[k] = wedge_transient(
-            np.asarray(rows, dtype=float).reshape(-1, 4),
+            wedge_rows(result, w.index),
             ceiling,
             0.5 * (w.theta_max_rad - w.theta_min_rad),
             first_bin_s,
@@ -175,12 +181,7 @@ def nuisance_part(
             return None
         post = build_posterior(data, settings)
         for k, w in enumerate(result.wedges):
-            phys = [
-                [f.distance_m, f.height_m, f.albedo, f.orientation_rad]
-                for f in result.facets
-                if f.wedge == w.index
-            ]
-            rows = transformed_rows(np.array(phys, dtype=float).reshape(-1, 4), post.grid)
+            rows = transformed_rows(wedge_rows(result, w.index), post.grid)
             out[k] += amp[k] * post.band_column(k, rows, result.ceiling.height_m)
     return out
 
