@@ -132,5 +132,7 @@ def test_follows_facets_is_validated():
         ReconstructionSettings(relay_band_follows_facets="yes")
     with pytest.raises(ErtiError, match="relay_band_gain_prior_std"):
         ReconstructionSettings(relay_band_gain_prior_std=0.0)
+    with pytest.raises(ErtiError, match="relay_band_gain_prior_std must be at most 1e6"):
+        ReconstructionSettings(relay_band_gain_prior_std=1e300)
     s = ReconstructionSettings(relay_band_follows_facets=True)
     assert s.relay_band_params is None  # no fixed column then

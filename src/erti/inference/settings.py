@@ -41,6 +41,10 @@ MAX_RANGE_M = 1000.0
 MAX_WIDTH_FACTOR = 10.0
 
 
+#: Largest prior std (and |mean|) of a marginalised nuisance amplitude.
+NUISANCE_PRIOR_LIMIT = 1e6
+
+
 @dataclass(frozen=True)
 class ReconstructionSettings:
     """All hyperparameters of erti's reconstruction (docs/inference.md, sections 3 and 6).
@@ -486,6 +490,20 @@ class ReconstructionSettings:
             "occluded_ceiling_prior_mean",
         ):
             number(key)
+        # The marginalised amplitudes are O(1) (relative to the light they scale): a prior
+        # std or mean beyond 1e6 underflows 1/std^2 or overflows mean^2/std^2 to NaN.
+        for key in (
+            "interreflection_prior_std",
+            "relay_band_prior_std",
+            "relay_band_gain_prior_std",
+            "occluded_ceiling_prior_std",
+        ):
+            need(getattr(self, key) <= NUISANCE_PRIOR_LIMIT, key, "at most 1e6")
+        need(
+            abs(self.occluded_ceiling_prior_mean) <= NUISANCE_PRIOR_LIMIT,
+            "occluded_ceiling_prior_mean",
+            "within +-1e6",
+        )
         need(self.area_interaction >= 0, "area_interaction", ">= 0")
         need(0 < self.orientation_max_rad < math.pi / 2, "orientation_max_rad", "in (0, pi/2)")
         need(0 < self.candidate_floor <= 1, "candidate_floor", "in (0, 1]")
