@@ -170,6 +170,11 @@ def _data(J: int, rng, *, tail: bool, occl: tuple[float, float]) -> LevelData:
 def _dense(d: LevelData, k: int, extra=None) -> float:
     """``log N(y; m + B~ mu~, W^-1 + B~ S~ B~')`` with the columns written out here
     (``extra``: one more ``(column, prior mean, prior std)``)."""
+    return _dense_density(d, k, extra)(d.y[k])
+
+
+def _dense_density(d: LevelData, k: int, extra=None):
+    """:func:`_dense` as a function of wedge ``k``'s data (the normal factorised once)."""
     irf = d.irf
     phys = _physical(ROWS)
     m = d.gain * wedge_transient(phys, CEILING, G, d.first_bin_s, d.bin_width_s, T, irf)
@@ -199,7 +204,8 @@ def _dense(d: LevelData, k: int, extra=None) -> float:
     B, mean, S = np.array(cols), np.array(means), np.diag(np.array(stds) ** 2)
     cov = np.diag(1.0 / d.inv_var[k]) + B.T @ S @ B
     dropped = -0.5 * T * math.log(2 * math.pi) + 0.5 * float(np.sum(np.log(d.inv_var[k])))
-    return float(stats.multivariate_normal(mean=m + mean @ B, cov=cov).logpdf(d.y[k])) - dropped
+    normal = stats.multivariate_normal(mean=m + mean @ B, cov=cov)
+    return lambda y: float(normal.logpdf(y)) - dropped
 
 
 @pytest.mark.parametrize("J", [0, 1, 2])

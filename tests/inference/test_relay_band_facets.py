@@ -15,7 +15,17 @@ import math
 
 import numpy as np
 import pytest
-from test_occluded_ceiling import CEILING, ROWS, L, T, _data, _dense, _physical
+from test_occluded_ceiling import (
+    CEILING,
+    ROWS,
+    L,
+    T,
+    _data,
+    _dense,
+    _dense_density,
+    _fixed_fields,
+    _physical,
+)
 
 from erti.errors import ErtiError
 from erti.inference.nuisance import band_spans, band_table, band_transient, band_transients
@@ -127,6 +137,91 @@ def test_marginal_with_band_matches_dense_multivariate_normal(J, tail, occl):
         assert post.wedge_loglik(k, ROWS, *CEILING) == pytest.approx(want, rel=1e-9, abs=1e-6)
 
 
+def _with_data(d, y):
+    """``d`` with the data ``y``; the fixed columns' data-dependent fields recomputed."""
+    if d.nuis_b0.shape[0] == 0:
+        return d._replace(y=y)
+    return d._replace(y=y, **_fixed_fields(d.nuis_basis, d.nuis_mean, d.nuis_std, y, d.inv_var))
+
+
+@pytest.mark.parametrize("mean", [0.0, 0.8])
+@pytest.mark.parametrize("J, tail", [(0, False), (2, True)])
+@pytest.mark.parametrize("shift", [0.0, -1.5, 3.0])
+def test_positive_band_marginal_is_the_quadrature_over_the_gain(J, tail, mean, shift):
+    """With the gain's prior truncated to >= 0 the marginal is
+    ``log int_0^inf N(beta; m, s^2) / Phi(m/s) p(y | beta) dbeta`` (scipy's adaptive
+    quadrature over the band's amplitude, every other column marginalised densely at each
+    ``beta``), and the reported posterior mean of the gain that integral's first moment.
+    ``shift`` moves the data along the band's column (its light added or taken out), so
+    that the unconstrained optimum lies on either side of 0."""
+    from scipy import integrate
+    from scipy.stats import norm
+
+    rng = np.random.default_rng(31 + J)
+    d = _with_band(_data(J, rng, tail=tail, occl=(0.0, 0.0)), rng)
+    d = d._replace(band_mean=mean, band_std=0.8, band_positive=True)
+    phys = _physical(ROWS)
+    for k in range(L):
+        column = _band_column(d, k, phys)
+        y = d.y.copy()
+        y[k] = y[k] + shift * column
+        dk = _with_data(d, y)
+        post = build_posterior(dk, ReconstructionSettings())
+        # every other column marginalised (the dense normal), the band's amplitude held at
+        # beta: its light moved out of the data
+        normal = _dense_density(dk, k)
+
+        def _loglik_band_fixed(dk, k, beta, column, normal=normal):
+            return normal(dk.y[k] - beta * column)
+
+        # the integrand's scale, from three evaluations (log p(y | beta) is quadratic in
+        # beta): the quadrature runs over [0, mode + 40 widths] with a break at one width
+        l0, l1, l2 = (_loglik_band_fixed(dk, k, b, column) for b in (-1.0, 0.0, 1.0))
+        curv = -(l0 - 2 * l1 + l2) + 1 / 0.8**2
+        width = 1 / math.sqrt(curv)
+        mode = (0.5 * (l2 - l0) + mean / 0.8**2) / curv
+        upper = max(mode, 0.0) + 40 * width
+        peak = _loglik_band_fixed(dk, k, max(mode, 0.0), column)
+
+        def density(b, dk=dk, k=k, column=column, peak=peak):
+            prior = norm.pdf(b, mean, 0.8) / norm.cdf(mean / 0.8)
+            return prior * math.exp(_loglik_band_fixed(dk, k, b, column) - peak)
+
+        opts = dict(epsabs=0, limit=400, points=[width, max(mode, width)])
+        mass, _ = integrate.quad(density, 0.0, upper, epsrel=1e-11, **opts)
+        first, _ = integrate.quad(lambda b: b * density(b), 0.0, upper, epsrel=1e-10, **opts)
+        got = post.wedge_loglik(k, ROWS, *CEILING)
+        assert got == pytest.approx(peak + math.log(mass), rel=1e-9, abs=1e-6)
+        _, beta = post.wedge_fit(k, ROWS, *CEILING)
+        assert beta[-1] == pytest.approx(first / mass, rel=1e-6, abs=1e-9)
+        assert beta[-1] > 0
+
+
+def test_positive_band_is_the_unconstrained_marginal_far_from_zero():
+    """A gain whose posterior lies far above 0 is hardly touched by the truncation: the
+    two marginals differ by ``log Phi(m/s) - log Phi(0) ~ log 2``."""
+    rng = np.random.default_rng(40)
+    d = _with_band(_data(0, rng, tail=False, occl=(0.0, 0.0)), rng)
+    d = d._replace(band_mean=0.0, band_std=5.0)
+    phys = _physical(ROWS)
+    column = _band_column(d, 0, phys)
+    y = d.y.copy()
+    y[0] = y[0] + 20.0 * column
+    d = d._replace(y=y)
+    free = build_posterior(d, ReconstructionSettings()).wedge_loglik(0, ROWS, *CEILING)
+    pos = build_posterior(d._replace(band_positive=True), ReconstructionSettings())
+    assert pos.wedge_loglik(0, ROWS, *CEILING) - free == pytest.approx(math.log(2), abs=1e-6)
+
+
+def test_log_ndtr_against_scipy():
+    from scipy import special
+
+    from erti.inference.posterior import log_ndtr
+
+    for x in (-300.0, -40.0, -35.01, -34.99, -8.0, -1.0, 0.0, 0.5, 3.0, 12.0, 40.0):
+        assert log_ndtr(x) == pytest.approx(float(special.log_ndtr(x)), rel=1e-11, abs=1e-15)
+
+
 def test_follows_facets_is_validated():
     with pytest.raises(ErtiError, match="relay_band_follows_facets"):
         ReconstructionSettings(relay_band_follows_facets="yes")
@@ -134,5 +229,7 @@ def test_follows_facets_is_validated():
         ReconstructionSettings(relay_band_gain_prior_std=0.0)
     with pytest.raises(ErtiError, match="relay_band_gain_prior_std must be at most 1e6"):
         ReconstructionSettings(relay_band_gain_prior_std=1e300)
+    with pytest.raises(ErtiError, match="relay_band_gain_positive"):
+        ReconstructionSettings(relay_band_gain_positive=1)
     s = ReconstructionSettings(relay_band_follows_facets=True)
     assert s.relay_band_params is None  # no fixed column then

@@ -339,6 +339,7 @@ def assemble(
                             "elevation_deg": float(s.relay_band_elevation_deg),
                             "width_deg": float(s.relay_band_width_deg),
                             "follows_facets": True,
+                            "gain_positive": bool(d.band_positive),
                         }
                     }
                     if d.band_std > 0

@@ -250,7 +250,8 @@ def band_fields(settings, centres_m, irf, efficiency, gain, half_angle_rad) -> d
     facet's distance (:func:`erti.inference.nuisance.band_table`), the band's centre and
     width (rad), each wedge's scale ``gain * 2 g_k`` (its width at unit distance: a
     facet at ``d`` adds ``scale * albedo * d * table(d)`` times its share of the band),
-    each table entry's nonzero span and the prior ``N(0, relay_band_gain_prior_std^2)``.
+    each table entry's nonzero span and the prior ``N(0, relay_band_gain_prior_std^2)``
+    (truncated to ``>= 0`` with ``relay_band_gain_positive``).
     """
     s = settings
     if not (s.relay_band and s.relay_band_follows_facets):
@@ -272,6 +273,7 @@ def band_fields(settings, centres_m, irf, efficiency, gain, half_angle_rad) -> d
         "band_scale": np.ascontiguousarray(2.0 * float(gain) * np.asarray(half_angle_rad)),
         "band_mean": 0.0,
         "band_std": float(s.relay_band_gain_prior_std),
+        "band_positive": bool(s.relay_band_gain_positive),
     }
 
 

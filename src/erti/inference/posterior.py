@@ -115,6 +115,9 @@ class LevelData(NamedTuple):
     band_mean, band_std : float
         Gaussian prior of every wedge's band amplitude; ``band_std = 0``: the band is not
         a facet-following column (it may be a fixed one among ``nuis_*``).
+    band_positive : bool
+        The band amplitude's prior truncated to ``>= 0`` (docs/model.md, N.7c): the
+        marginal gains the factor ``Phi(m/s) / Phi(band_mean/band_std)``.
     """
 
     y: np.ndarray
@@ -156,6 +159,7 @@ class LevelData(NamedTuple):
     band_scale: np.ndarray = np.zeros(0)
     band_mean: float = 0.0
     band_std: float = 0.0
+    band_positive: bool = False
 
     @property
     def num_nuisance(self) -> int:
@@ -317,9 +321,27 @@ def _nuisance_and_tail_gain(
 #: Most columns that depend on the facets (the tail, the occluded ceiling, the relay band).
 MAX_DEPENDENT = 3
 
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+@numba.njit(cache=True)
+def log_ndtr(x: float) -> float:
+    """``log Phi(x)``, the standard normal CDF's logarithm, for any real ``x`` (compiled).
+
+    ``log(erfc(-x / sqrt 2) / 2)`` down to ``x = -35`` (``erfc`` there is ~1e-268, still
+    a normal double), below it the asymptotic series ``-x^2/2 - log(-x) - log sqrt(2 pi)
+    + log(1 - 1/x^2 + 3/x^4 - 15/x^6)`` (relative error < 1e-11 there).
+    """
+    if x > -35.0:
+        return math.log(0.5 * math.erfc(-x / math.sqrt(2.0)))
+    z = 1.0 / (x * x)
+    return -0.5 * x * x - math.log(-x) - _LOG_SQRT_2PI + math.log(1.0 - z + 3 * z * z - 15 * z**3)
+
 
 @numba.njit(cache=True, fastmath=True)
-def _nuisance_and_dependent_gain(bw, a_inv, b0, const, model, gain, y, w, cols, M, prior, work):
+def _nuisance_and_dependent_gain(
+    bw, a_inv, b0, const, model, gain, y, w, cols, M, prior, work, positive_last=False
+):
     """The nuisance terms' part of the log-likelihood with ``M`` (1 to 3) columns that
     depend on the facets (the interreflection tail N.6, the occluded ceiling N.8, the
     facet-following relay band N.7).
@@ -333,6 +355,13 @@ def _nuisance_and_dependent_gain(bw, a_inv, b0, const, model, gain, y, w, cols, 
     V'A0^-1 b``, ``1/2 e'Sigma^-1 e - 1/2 log|Sigma| - sum_a (1/2 m_a^2/s_a^2 + log s_a)``
     (``Sigma`` by its Cholesky factor). With no fixed columns (``J = 0``) ``const`` is 0.
     ``work`` holds at least ``8 J + 21`` floats.
+
+    ``positive_last``: the last column's prior is truncated to amplitudes ``>= 0``
+    (docs/model.md, N.7c). The exact marginal then gains ``log Phi(m/s) - log Phi(m_a/s_a)``,
+    ``N(m, s^2)`` the last amplitude's Gaussian posterior with every other amplitude
+    marginalised: ``s = 1/L_MM`` and ``m = z_M / L_MM`` with ``Sigma = L L'`` and ``z =
+    L^-1 e`` (``Sigma^-1`` of a lower-triangular factor has ``1/L_MM^2`` last on its
+    diagonal).
     """
     J = b0.shape[0]
     T = model.shape[0]
@@ -410,6 +439,12 @@ def _nuisance_and_dependent_gain(bw, a_inv, b0, const, model, gain, y, w, cols, 
             acc -= Lc[3 * a + c] * E[c]
         E[a] = acc / Lc[3 * a + a]  # forward substitution in place
         out += 0.5 * E[a] * E[a] - math.log(Lc[3 * a + a])
+    if positive_last:
+        last = M - 1
+        m = prior[last]
+        sd = prior[MAX_DEPENDENT + last]
+        # posterior mean over posterior std: (z_M / L_MM) / (1 / L_MM)
+        out += log_ndtr(E[last]) - log_ndtr(m / sd)
     return out
 
 
@@ -631,8 +666,21 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
             bw, a_inv, b0, const = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k]
         else:
             bw, a_inv, b0, const = _NO_BW, _NO_AINV, _NO_B0, 0.0
+        positive = d.band_positive and d.band_std > 0.0  # the band is the last column
         ll += _nuisance_and_dependent_gain(
-            bw, a_inv, b0, const, model, d.gain, d.y[k], d.inv_var[k], cols, M, prior, work
+            bw,
+            a_inv,
+            b0,
+            const,
+            model,
+            d.gain,
+            d.y[k],
+            d.inv_var[k],
+            cols,
+            M,
+            prior,
+            work,
+            positive,
         )
     elif J > 0:
         ll += _nuisance_gain(
@@ -830,7 +878,10 @@ class Posterior:
         basis, mu, std = self.nuisance_columns(k, mean, rows, ceiling_height_m, ceiling_albedo)
         beta = self._amplitudes(k, mean, basis, mu, std)
         total = mean + beta @ basis
-        return self._skellam(k, total) - 0.5 * float(np.sum(((beta - mu) / std) ** 2))
+        log_prior = -0.5 * float(np.sum(((beta - mu) / std) ** 2))
+        if self._band_positive:  # the truncated prior's normalisation (N.7c)
+            log_prior -= float(log_ndtr(mu[-1] / std[-1]))
+        return self._skellam(k, total) + log_prior
 
     def nuisance_columns(
         self,
@@ -902,14 +953,30 @@ class Posterior:
         return col
 
     def _amplitudes(self, k, mean, basis, mu, std) -> np.ndarray:
-        """``A^-1 (B'W (y - mean) + S^-1 mu)``, ``A = B'WB + S^-1`` (the posterior mean)."""
+        """The amplitudes' posterior mean: ``A^-1 (B'W (y - mean) + S^-1 mu)``, ``A = B'WB +
+        S^-1``; with the band's amplitude (the last column) truncated to ``>= 0``
+        (``band_positive``, docs/model.md, N.7c) the truncated normal's mean ``m + s
+        phi(m/s) / Phi(m/s)`` for it, the others shifted by their regression on it
+        (``Cov[:, -1] / s^2`` times the shift)."""
         if basis.shape[0] == 0:
             return np.zeros(0)
         w = self.data.inv_var[k]
         wb = basis * w
         a = wb @ basis.T + np.diag(1.0 / std**2)
         b = wb @ (self.data.y[k] - mean) + mu / std**2
-        return np.linalg.solve(a, b)
+        beta = np.linalg.solve(a, b)
+        if self._band_positive:
+            cov_last = np.linalg.solve(a, np.eye(a.shape[0])[-1])
+            s = math.sqrt(cov_last[-1])
+            alpha = beta[-1] / s
+            ratio = math.exp(-0.5 * alpha * alpha - _LOG_SQRT_2PI - float(log_ndtr(alpha)))
+            beta = beta + cov_last / cov_last[-1] * (s * ratio)
+        return beta
+
+    @property
+    def _band_positive(self) -> bool:
+        """Whether the last nuisance column is the band with its amplitude truncated."""
+        return bool(self.data.band_positive and self.data.band_std > 0)
 
     def nuisance_mean(
         self,

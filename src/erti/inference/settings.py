@@ -150,12 +150,15 @@ class ReconstructionSettings:
         Compute the band from the sampled facets (each facet's light in the band, as far
         as it shows above the nearer ones; its amplitude the relay lobe's gain) instead
         of a fixed column at the first-return range read off the data at setup
-        (docs/model.md, N.7b). Off by default: on all nine 2020 files it fits better
-        (chi^2/dof -0.003..-0.014, seeds 0-3) and the staircase's survey score rises, but
-        on the simulated L-room one wedge fewer of 44 is recovered (negative gains pull
-        facets nearer), below the simulations' 90 % floor.
+        (docs/model.md, N.7b). Off by default: on the 2020 files it fits a little better
+        (chi^2/dof 0.004 lower on average, seeds 0-3) and the staircase's survey score
+        rises, at 1.45x the reconstruction's time (docs/model.md, "Switches and
+        defaults").
     relay_band_gain_prior_std : float
         Prior std of the band's gain when it follows the facets (prior mean 0).
+    relay_band_gain_positive : bool
+        Truncate that prior to gains ``>= 0`` (a lobe adds light; docs/model.md, N.7c),
+        still marginalised exactly.
 
     Prior (marked point process, docs/inference.md section 3)
     ------------------------------------------------------
@@ -283,6 +286,7 @@ class ReconstructionSettings:
     relay_band_prior_std: float = 1.0
     relay_band_follows_facets: bool = False
     relay_band_gain_prior_std: float = 1.0
+    relay_band_gain_positive: bool = True
     occluded_ceiling: bool = False
     occluded_ceiling_prior_mean: float = 0.0
     occluded_ceiling_prior_std: float = 0.5
@@ -439,6 +443,7 @@ class ReconstructionSettings:
             "interreflection",
             "relay_band",
             "relay_band_follows_facets",
+            "relay_band_gain_positive",
             "occluded_ceiling",
             "visible_facets_only",
             "tempered_wedge_guided",
