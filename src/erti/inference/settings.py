@@ -158,7 +158,9 @@ class ReconstructionSettings:
         Prior std of the band's gain when it follows the facets (prior mean 0).
     relay_band_gain_positive : bool
         Truncate that prior to gains ``>= 0`` (a lobe adds light; docs/model.md, N.7c),
-        still marginalised exactly.
+        still marginalised exactly. Off by default: where the data hold no band the
+        truncated gain's posterior mean, which the result reports and the fit uses, is
+        biased upward (0.1-1.0 on a simulation without a lobe).
 
     Prior (marked point process, docs/inference.md section 3)
     ------------------------------------------------------
@@ -286,7 +288,7 @@ class ReconstructionSettings:
     relay_band_prior_std: float = 1.0
     relay_band_follows_facets: bool = False
     relay_band_gain_prior_std: float = 1.0
-    relay_band_gain_positive: bool = True
+    relay_band_gain_positive: bool = False
     occluded_ceiling: bool = False
     occluded_ceiling_prior_mean: float = 0.0
     occluded_ceiling_prior_std: float = 0.5
