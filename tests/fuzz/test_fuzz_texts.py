@@ -155,6 +155,8 @@ _BAD_SETTINGS = {
                      "shift: 0, mark: 0, ceiling: 0}", "{mark: .inf}"],
     "drop_corrupted_first_wedge": ["3", "'yes'"],
     "hard_core_m": [".inf", "0", "-1"],
+    "soft_core_m": [".inf", "-0.1", "1e300", "'near'"],
+    "soft_core_penalty": [".nan", "-1", "1e300"],
     "warp_speed": ["9"],
 }  # fmt: skip
 

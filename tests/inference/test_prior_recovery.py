@@ -51,8 +51,8 @@ def _batch_z(samples: np.ndarray, expected: float, batches: int = 40) -> float:
     return abs(x.mean() - expected) / max(se, 1e-12)
 
 
-def _reference():
-    configs, p = exact_configurations()
+def _reference(soft_core: bool = False):
+    configs, p = exact_configurations(soft_core=soft_core)
     counts = np.array([sum(len(c) for c in combo) for combo in configs])
     cell_sums = np.array([sum(sum(c) for c in combo) for combo in configs])
     occupied0 = np.array([len(combo[0]) > 0 for combo in configs])
@@ -192,6 +192,22 @@ def test_sampler_recovers_the_prior(reference, compiled):
         res.trace_ceiling[::10, 0], "gamma", args=(CEILING_PRIOR[0], 0, CEILING_PRIOR[1])
     )
     assert ks.pvalue > 1e-4, ks
+
+
+@pytest.mark.slow
+def test_sampler_recovers_the_prior_with_a_soft_core():
+    """The soft core (``soft_core_penalty`` per pair of one wedge's facets closer than
+    ``soft_core_m``) against the enumeration with that penalty written out; it binds
+    (fewer facets on average than without it)."""
+    ref = _reference(soft_core=True)
+    assert ref["mean_n"] < _reference()["mean_n"] - 0.05
+    post = tiny_posterior(soft_core=True)
+    moves, weights = default_moves(post)
+    res = _run(moves, weights, compiled=True, post=post)
+    z = _z_scores(res, ref)
+    bad = {k: round(v, 2) for k, v in z.items() if v > Z_LIMIT}
+    assert not bad, f"prior with a soft core not recovered: {bad} (all z: {z})"
+    _assert_count_distribution(res, ref["p_n"])
 
 
 class _WrongBirth(BirthDeath):

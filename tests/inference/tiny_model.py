@@ -38,8 +38,14 @@ R0_M, STEP_M = 1.0, 0.1
 LOG_CANDIDATES = np.log(np.tile(np.arange(1.0, G + 1.0), (L, 1)) / (G * (G + 1) / 2))
 
 
-def tiny_posterior(*, visible_only: bool = False) -> Posterior:
-    """The tiny model without a likelihood (``visible_only``: the visibility condition)."""
+#: The soft core of :func:`tiny_posterior` (``soft_core=True``): pairs of one wedge's
+#: facets closer than this many cells pay the penalty (nats) each.
+SOFT_CORE_CELLS, SOFT_CORE_PENALTY = 6, 0.9
+
+
+def tiny_posterior(*, visible_only: bool = False, soft_core: bool = False) -> Posterior:
+    """The tiny model without a likelihood (``visible_only``: the visibility condition;
+    ``soft_core``: the soft core ``SOFT_CORE_CELLS``, ``SOFT_CORE_PENALTY``)."""
     prior = PriorParams(
         LOG_BETA,
         ETA_PER_CELL,
@@ -55,6 +61,8 @@ def tiny_posterior(*, visible_only: bool = False) -> Posterior:
         R0_M,
         STEP_M,
         visible_only,
+        SOFT_CORE_CELLS if soft_core else 0,
+        SOFT_CORE_PENALTY if soft_core else 0.0,
     )
     T = 8
     z = np.zeros((L, T))
@@ -149,11 +157,13 @@ def wedge_subsets() -> list[tuple[int, ...]]:
     return out
 
 
-def exact_configurations() -> tuple[list, np.ndarray]:
+def exact_configurations(*, soft_core: bool = False) -> tuple[list, np.ndarray]:
     """All configurations and their exact prior probabilities (enumeration).
 
     Written independently of erti.inference.prior: p(x) ~ beta^n exp(-eta A(x)/|B|),
-    with A the number of (wedge, cell) grid cells covered by the union of the boxes.
+    with A the number of (wedge, cell) grid cells covered by the union of the boxes;
+    with ``soft_core`` times ``exp(-SOFT_CORE_PENALTY)`` per pair of one wedge's facets
+    closer than ``SOFT_CORE_CELLS``.
     """
     subsets = wedge_subsets()
     configs, logw = [], []
@@ -163,8 +173,14 @@ def exact_configurations() -> tuple[list, np.ndarray]:
             for t in cells:
                 covered[max(k - 1, 0) : k + 2, max(t - BOX_HALF, 0) : t + BOX_HALF + 1] = True
         n = sum(len(c) for c in combo)
+        pairs = sum(
+            1 for cells in combo for a, b in itertools.combinations(cells, 2)
+            if abs(a - b) < SOFT_CORE_CELLS
+        )  # fmt: skip
         configs.append(combo)
-        logw.append(n * LOG_BETA - ETA_PER_CELL * covered.sum())
+        logw.append(
+            n * LOG_BETA - ETA_PER_CELL * covered.sum() - soft_core * SOFT_CORE_PENALTY * pairs
+        )
     logw = np.array(logw)
     p = np.exp(logw - logw.max())
     return configs, p / p.sum()

@@ -176,6 +176,8 @@ def build_posterior(data: LevelData, s: ReconstructionSettings) -> Posterior:
         min_range_m=data.min_range_m,
         range_step_m=data.range_step_m,
         visible_only=s.visible_facets_only,
+        soft_core_cells=max(int(round(s.soft_core_m / step)), 0),
+        soft_core_penalty=float(s.soft_core_penalty),
     )
     capacity = min(data.num_cells // hc + 1, 32)
     return Posterior(

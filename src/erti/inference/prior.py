@@ -94,6 +94,12 @@ class PriorParams(NamedTuple):
         (docs/inference.md, section 3). It needs the facets' physical geometry (heights
         capped by the ceiling, the model's half-angle), so it is evaluated with each
         wedge's likelihood (:func:`erti.inference.posterior.wedge_hidden`), not here.
+    soft_core_cells : int
+        The soft core's reach in cells: pairs of one wedge's facets closer than this
+        cost ``soft_core_penalty`` each (a Strauss interaction; docs/inference.md,
+        section 3).
+    soft_core_penalty : float
+        Nats per such pair; 0: no soft core.
     """
 
     log_beta: float
@@ -110,6 +116,8 @@ class PriorParams(NamedTuple):
     min_range_m: float
     range_step_m: float
     visible_only: bool = False
+    soft_core_cells: int = 0
+    soft_core_penalty: float = 0.0
 
 
 @numba.njit(cache=True)
@@ -269,6 +277,17 @@ def _hard_core_ok(Fk, nk, hc):
 
 
 @numba.njit(cache=True)
+def _soft_pairs(Fk, nk, sc):
+    """Pairs of one wedge's facets closer than ``sc`` cells (the soft core)."""
+    count = 0
+    for i in range(nk):
+        for j in range(i + 1, nk):
+            if abs(Fk[i, 0] - Fk[j, 0]) < sc:
+                count += 1
+    return count
+
+
+@numba.njit(cache=True)
 def _local(F, n, Fk, nk, k, p, lo, hi, buf):
     if not _hard_core_ok(Fk, nk, p.hard_core_cells):
         return -np.inf
@@ -278,6 +297,8 @@ def _local(F, n, Fk, nk, k, p, lo, hi, buf):
             return -np.inf
     L = n.shape[0]
     total = nk * p.log_beta
+    if p.soft_core_penalty > 0.0:
+        total -= p.soft_core_penalty * _soft_pairs(Fk, nk, p.soft_core_cells)
     for row in range(k - 1, k + 2):
         if 0 <= row < L:
             total -= p.eta_per_cell * _row_cover(F, n, Fk, nk, k, row, p.box_half_cells, G, lo, hi)
@@ -298,8 +319,8 @@ def local_log_prior(
     """The terms of the log prior that involve wedge ``k``'s facets.
 
     With wedge ``k``'s facets taken from ``Fk[:nk]``: ``nk log beta``, the area terms of
-    rows ``k-1..k+1``, the hard core of wedge ``k``, and the mark terms of wedges ``k``
-    and ``k+1``. The difference of this quantity between two configurations that
+    rows ``k-1..k+1``, the hard and soft core of wedge ``k``, and the mark terms of wedges
+    ``k`` and ``k+1``. The difference of this quantity between two configurations that
     differ only in wedge ``k`` equals the difference of :func:`full_log_prior`.
     """
     lo, hi, buf = _scratch(F)
@@ -319,6 +340,8 @@ def _full(F, n, p, lo, hi, buf):
             if F[k, i, 0] < 0 or F[k, i, 0] > G - 1:
                 return -np.inf
         total += n[k] * p.log_beta
+        if p.soft_core_penalty > 0.0:
+            total -= p.soft_core_penalty * _soft_pairs(F[k], n[k], p.soft_core_cells)
         total -= p.eta_per_cell * _row_cover(F, n, dummy, 0, -10, k, p.box_half_cells, G, lo, hi)
         total += _wedge_mark_logp(F, n, dummy, 0, -10, k, p, buf)
     return total

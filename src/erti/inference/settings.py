@@ -174,6 +174,12 @@ class ReconstructionSettings:
         the box spans +-1 wedge.
     hard_core_m : float
         Minimum range separation of two facets in one wedge (reference: 0.4 m).
+    soft_core_m, soft_core_penalty : float
+        A soft core (Strauss interaction): each pair of one wedge's facets closer than
+        ``soft_core_m`` costs ``soft_core_penalty`` (nats) in the log prior (0: off, the
+        default). With a small ``hard_core_m`` it lets two fronts at one range stand where
+        the data ask for it while keeping weak duplicates out (docs/inference.md,
+        section 3; docs/model.md, "Facets narrower than their wedge").
     visible_facets_only : bool
         The prior's visibility condition: no facet may be hidden entirely by nearer
         ones of its wedge (docs/inference.md, section 3). Such a facet returns no light,
@@ -300,6 +306,8 @@ class ReconstructionSettings:
     area_interaction: float = 2.0
     box_half_range_m: float = 0.4
     hard_core_m: float = 0.4
+    soft_core_m: float = 0.0
+    soft_core_penalty: float = 0.0
     visible_facets_only: bool = True
     neighbour_range_m: float = 0.4
     log_albedo_mean: float = 0.0
@@ -497,6 +505,13 @@ class ReconstructionSettings:
             "occluded_ceiling_prior_mean",
         ):
             number(key)
+        for key, limit in (("soft_core_m", 1e3), ("soft_core_penalty", 1e6)):
+            value = getattr(self, key)
+            need(
+                isinstance(value, (int, float)) and math.isfinite(value) and 0 <= value <= limit,
+                key,
+                f"a number in [0, {limit:g}]",
+            )
         # The marginalised amplitudes are O(1) (relative to the light they scale): a prior
         # std or mean beyond 1e6 underflows 1/std^2 or overflows mean^2/std^2 to NaN.
         for key in (
