@@ -609,14 +609,14 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
         work,
     )
     J = d.nuis_b0.shape[1] if d.nuis_b0.shape[0] > 0 else 0
+    if J > 0:  # the fixed columns' marginal terms (N.3)
+        bw, a_inv, b0, const = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k]
+    else:
+        bw, a_inv, b0, const = _NO_BW, _NO_AINV, _NO_B0, 0.0
     # the forward model is done with ``work``: its head is free scratch here, its last
     # ``3 T`` values (kernels.work_size) hold the columns that depend on the facets
     if d.tail_std > 0.0 and d.occl_std == 0.0 and d.band_std == 0.0:
         # the tail alone (the default): its own fused pass (docs/model.md, Speed)
-        if J > 0:
-            bw, a_inv, b0, const = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k]
-        else:
-            bw, a_inv, b0, const = _NO_BW, _NO_AINV, _NO_B0, 0.0
         ll += _nuisance_and_tail_gain(
             bw,
             a_inv,
@@ -662,10 +662,6 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
                 prior[a] = mean
                 prior[MAX_DEPENDENT + a] = std
                 a += 1
-        if J > 0:
-            bw, a_inv, b0, const = d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k]
-        else:
-            bw, a_inv, b0, const = _NO_BW, _NO_AINV, _NO_B0, 0.0
         positive = d.band_positive and d.band_std > 0.0  # the band is the last column
         ll += _nuisance_and_dependent_gain(
             bw,
@@ -683,9 +679,7 @@ def wedge_loglik_compiled(d, k, rows, nk, ceil_h, ceil_a, phi_max, phys, model, 
             positive,
         )
     elif J > 0:
-        ll += _nuisance_gain(
-            d.nuis_bw[k], d.nuis_a_inv[k], d.nuis_b0[k], d.nuis_const[k], model, d.gain, work
-        )
+        ll += _nuisance_gain(bw, a_inv, b0, const, model, d.gain, work)
     return ll
 
 

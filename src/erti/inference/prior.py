@@ -268,28 +268,25 @@ def _wedge_mark_logp(F, n, Fk, nk, k, wedge, p, buf):
 
 
 @numba.njit(cache=True)
-def _hard_core_ok(Fk, nk, hc):
+def _core_log_prior(Fk, nk, p):
+    """One wedge's hard and soft core: ``-inf`` if two of its facets are closer than
+    ``hard_core_cells``, else ``-soft_core_penalty`` times the pairs closer than
+    ``soft_core_cells`` (a Strauss interaction; 0 without a soft core)."""
+    pairs = 0
     for i in range(nk):
         for j in range(i + 1, nk):
-            if abs(Fk[i, 0] - Fk[j, 0]) < hc:
-                return False
-    return True
-
-
-@numba.njit(cache=True)
-def _soft_pairs(Fk, nk, sc):
-    """Pairs of one wedge's facets closer than ``sc`` cells (the soft core)."""
-    count = 0
-    for i in range(nk):
-        for j in range(i + 1, nk):
-            if abs(Fk[i, 0] - Fk[j, 0]) < sc:
-                count += 1
-    return count
+            gap = abs(Fk[i, 0] - Fk[j, 0])
+            if gap < p.hard_core_cells:
+                return -np.inf
+            if gap < p.soft_core_cells:
+                pairs += 1
+    return -p.soft_core_penalty * pairs
 
 
 @numba.njit(cache=True)
 def _local(F, n, Fk, nk, k, p, lo, hi, buf):
-    if not _hard_core_ok(Fk, nk, p.hard_core_cells):
+    core = _core_log_prior(Fk, nk, p)
+    if core == -np.inf:
         return -np.inf
     G = p.num_cells
     for i in range(nk):
@@ -298,7 +295,7 @@ def _local(F, n, Fk, nk, k, p, lo, hi, buf):
     L = n.shape[0]
     total = nk * p.log_beta
     if p.soft_core_penalty > 0.0:
-        total -= p.soft_core_penalty * _soft_pairs(Fk, nk, p.soft_core_cells)
+        total += core
     for row in range(k - 1, k + 2):
         if 0 <= row < L:
             total -= p.eta_per_cell * _row_cover(F, n, Fk, nk, k, row, p.box_half_cells, G, lo, hi)
@@ -334,14 +331,15 @@ def _full(F, n, p, lo, hi, buf):
     dummy = F[0]
     G = p.num_cells
     for k in range(L):
-        if not _hard_core_ok(F[k], n[k], p.hard_core_cells):
+        core = _core_log_prior(F[k], n[k], p)
+        if core == -np.inf:
             return -np.inf
         for i in range(n[k]):
             if F[k, i, 0] < 0 or F[k, i, 0] > G - 1:
                 return -np.inf
         total += n[k] * p.log_beta
         if p.soft_core_penalty > 0.0:
-            total -= p.soft_core_penalty * _soft_pairs(F[k], n[k], p.soft_core_cells)
+            total += core
         total -= p.eta_per_cell * _row_cover(F, n, dummy, 0, -10, k, p.box_half_cells, G, lo, hi)
         total += _wedge_mark_logp(F, n, dummy, 0, -10, k, p, buf)
     return total
