@@ -3,7 +3,8 @@
 Times :func:`erti.inference.posterior.wedge_loglik_compiled` on staircase_30s's fine level
 (wedge 14, two facets and the ceiling) inside numba, with J = 0 (no nuisance terms),
 1 (the pedestal), the default (pedestal and the interreflection tail, whose column is
-built at every call) and 3 (pedestal, visible shift, late light) fixed columns; the
+built at every call), 3 (pedestal, visible shift, late light) fixed columns, and the
+default with the relay band following the facets (its column built at every call); the
 variants run alternately, 7 rounds of 20 000 calls each, and the medians are printed.
 
 Run: ``.venv/bin/python benchmarks/nuisance.py``. Prints only; never asserts on time.
@@ -44,6 +45,7 @@ def main() -> None:
         "J=1 (pedestal)": dict(pedestal=True, **off),
         "default (+tail)": dict(pedestal=True, interreflection=True),
         "J=3 (fixed)": dict(pedestal=True, late_light=True, visible_shift=True, **off),
+        "band on facets": dict(pedestal=True, interreflection=True, relay_band_follows_facets=True),
     }
     levels = {
         name: prepare_level(meas, ReconstructionSettings(**kw))[0] for name, kw in variants.items()

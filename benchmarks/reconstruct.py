@@ -16,7 +16,8 @@ level preparation (:func:`erti.inference.init.prepare_level`) of each level, the
 chain's sampling per level run serially, and the MAP post-processing and posterior
 statistics.
 
-Run: ``.venv/bin/python benchmarks/reconstruct.py [--repeats N] [--profile]``.
+Run: ``.venv/bin/python benchmarks/reconstruct.py [--repeats N] [--profile] [--set KEY=VALUE]``
+(``--set`` times an option, e.g. ``--set relay_band_follows_facets=true``).
 Prints only; never asserts on time.
 """
 
@@ -161,6 +162,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="empty numba cache folder, so that the cold run includes the compilation",
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        help="KEY=VALUE setting override (repeatable), to time an option",
+    )
     args = parser.parse_args(argv)
     path = args.data / "staircase_30s.mat"
     if not path.is_file():
@@ -175,15 +182,20 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["NUMBA_CACHE_DIR"] = cache_dir
 
     t = time.perf_counter()
+    from erti.errors import ErtiError
     from erti.inference.run import reconstruct
-    from erti.inference.settings import ReconstructionSettings
+    from erti.inference.settings import ReconstructionSettings, setting_changes
     from erti.io.read import read_measurement
 
     t_import = time.perf_counter() - t
+    try:
+        settings = ReconstructionSettings(**setting_changes(args.set))
+    except ErtiError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     t = time.perf_counter()
     meas = read_measurement(path)
     t_read = time.perf_counter() - t
-    settings = ReconstructionSettings()
 
     _machine()
     print(
@@ -191,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{t_import:.1f} s, read {t_read:.2f} s"
     )
     print(
-        f"settings: defaults ({settings.iterations} moves per wedge per level, "
+        f"settings: {'defaults' if not args.set else 'defaults with ' + ', '.join(args.set)} "
+        f"({settings.iterations} moves per wedge per level, "
         f"{settings.levels} levels, {settings.chains} chains in parallel), seed 0"
     )
 

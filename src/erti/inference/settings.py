@@ -152,7 +152,7 @@ class ReconstructionSettings:
         of a fixed column at the first-return range read off the data at setup
         (docs/model.md, N.7b). Off by default: on the 2020 files it fits a little better
         (chi^2/dof 0.004 lower on average, seeds 0-3) and the staircase's survey score
-        rises, at 1.45x the reconstruction's time (docs/model.md, "Switches and
+        rises, at 1.44x the reconstruction's time (docs/model.md, "Switches and
         defaults").
     relay_band_gain_prior_std : float
         Prior std of the band's gain when it follows the facets (prior mean 0).
