@@ -189,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t_import = time.perf_counter() - t
     try:
-        settings = ReconstructionSettings(**setting_changes(args.set))
+        settings = ReconstructionSettings.from_mapping(setting_changes(args.set), source="--set")
     except ErtiError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

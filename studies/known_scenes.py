@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> None:
         scene, acquisition = load_scene(name)
         meas = simulate(scene, acquisition, rng=0)
         for label, changes in variants:
-            settings = ReconstructionSettings(**changes)
+            settings = ReconstructionSettings.from_mapping(changes, source="--variant")
             for seed in args.seeds:
                 r = reconstruct(meas, settings, seed=seed)
                 a = evaluate(r, scene, tolerance_m=0.1)

@@ -134,7 +134,7 @@ def run(path: Path, variant: str, seed: int = 0, windows: bool = False, **extra)
     import tempfile
 
     meas = read_measurement(path)
-    s = ReconstructionSettings(**VARIANTS[variant], **extra)
+    s = ReconstructionSettings.from_mapping({**VARIANTS[variant], **extra}, source="--set")
     with tempfile.TemporaryDirectory() as tmp:
         samples = Path(tmp) / "samples.h5" if windows else None
         rec = reconstruct(meas, s, seed=seed, samples_path=samples)

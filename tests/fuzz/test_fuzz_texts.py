@@ -157,6 +157,8 @@ _BAD_SETTINGS = {
     "hard_core_m": [".inf", "0", "-1"],
     "soft_core_m": [".inf", "-0.1", "1e300", "'near'"],
     "soft_core_penalty": [".nan", "-1", "1e300"],
+    "dilate_offset_m": ["1.0e+300", "0", "-0.1", ".inf"],
+    "twin_offset_m": ["1.0e+300", "0", "-0.1", ".nan"],
     "warp_speed": ["9"],
 }  # fmt: skip
 

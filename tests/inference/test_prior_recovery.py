@@ -34,7 +34,7 @@ from tiny_model import (
 )
 
 from erti.forward import hidden_facets
-from erti.inference.moves import BirthDeath, Relocate, Turn
+from erti.inference.moves import BirthDeath, Relocate, Turn, Twin
 from erti.inference.posterior import Posterior
 from erti.inference.sampler import run_chain
 
@@ -259,15 +259,15 @@ class _RelocateWithoutRatio(Relocate):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("wrong", "statistic"),
-    [
-        (_WrongRelocate, "log_albedo_mean"),
-        (_RelocateWithoutRatio, "cell_sum"),
-        (_WrongTurn, "log_albedo_mean"),
-    ],
+    "wrong",
+    [_WrongRelocate, _RelocateWithoutRatio, _WrongTurn],
     ids=["albedo-map-not-reversible", "proposal-ratio-forgotten", "turn-not-reversible"],
 )
-def test_negative_control_wrong_relocate_or_turn_fails(reference, wrong, statistic):
+def test_negative_control_wrong_relocate_or_turn_fails(reference, wrong):
+    """The wrong move must fail the test the right one passes: some statistic of
+    :func:`_z_scores` beyond ``Z_LIMIT``. Measured with every move of ``default_moves``:
+    the log albedo's mean at z 14 and 35 for the two albedo maps; the number of facets
+    at z 7.3 (the cell sum 4.4) for the forgotten ratio."""
     post = tiny_posterior()
     moves, weights = default_moves(post)
     base = Turn if issubclass(wrong, Turn) else Relocate
@@ -277,7 +277,33 @@ def test_negative_control_wrong_relocate_or_turn_fails(reference, wrong, statist
     weights[index] = 0.6  # the wrong move must carry enough weight to show
     res = _run(moves, weights)
     z = _z_scores(res, reference)
-    assert z[statistic] > Z_LIMIT, z
+    assert max(z.values()) > Z_LIMIT, z
+
+
+class _TwinWithoutOffsetChoice(Twin):
+    """A twin move whose proposal density forgets the offset's probability ``1/2D``."""
+
+    def propose(self, state, rng):
+        prop = super().propose(state, rng)
+        if prop is None:
+            return None
+        shift = math.log(2 * self.D)
+        return prop._replace(log_ratio=prop.log_ratio + (-shift if prop.kind == "twin" else shift))
+
+
+@pytest.mark.slow
+def test_negative_control_wrong_twin_fails(reference):
+    """The twin move with its proposal density wrong must fail the prior's reference
+    (the correct move is in every run of ``default_moves``)."""
+    post = tiny_posterior()
+    moves, weights = default_moves(post)
+    index = next(i for i, m in enumerate(moves) if type(m) is Twin)
+    moves[index] = _TwinWithoutOffsetChoice(post, moves[index].D)
+    weights = list(weights)
+    weights[index] = 0.6
+    res = _run(moves, weights)
+    z = _z_scores(res, reference)
+    assert z["num_facets"] > Z_LIMIT, z
 
 
 @pytest.mark.slow

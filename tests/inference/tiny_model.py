@@ -18,12 +18,15 @@ from erti.inference.moves import (
     Shift,
     TemperedWedge,
     Turn,
+    Twin,
 )
 from erti.inference.posterior import LevelData, Posterior
 from erti.inference.prior import PriorParams
 
 L, G = 3, 10
 HARD_CORE, BOX_HALF, NEIGHBOUR, DILATE = 4, 1, 2, 2
+#: The twin move's largest offset (cells): beyond the hard core, so that some twins stand.
+TWIN = 5
 LOG_BETA = math.log(0.3)
 ETA_PER_CELL = 1.0 / (3 * (2 * BOX_HALF + 1))
 MEAN0 = np.array([0.2, 0.5, 0.0])
@@ -103,8 +106,9 @@ def default_moves(post: Posterior, *, tempered: bool = False):
             Relocate(post),
             GroupMark([0.5, 0.3, 0.4]),
             Turn(0.5, post),
+            Twin(post, TWIN),
         ],
-        [0.25, 0.2, 0.2, 0.3, 0.05, 0.05, 0.15, 0.15, 0.15],
+        [0.25, 0.2, 0.2, 0.3, 0.05, 0.05, 0.15, 0.15, 0.15, 0.15],
     )
     if tempered:
         moves.append(tempered_wedge(post))

@@ -63,7 +63,8 @@ class ReconstructionSettings:
     move_weights : dict
         Relative frequency of each registered move (:data:`erti.inference.moves.MOVES`):
         ``birth_death``, ``dilate_erode``, ``shift``, ``mark``, ``ceiling``,
-        ``ceiling_joint``; moves are listed in this order.
+        ``ceiling_joint``, ``relocate``, ``group_mark``, ``turn``, ``tempered_wedge``,
+        ``twin``; moves are listed in this order.
     thin : int
         Keep one posterior sample every ``thin * num_wedges`` moves after burn-in.
     tempering_rungs : int
@@ -212,6 +213,9 @@ class ReconstructionSettings:
         Std of a shift move's range step (m).
     dilate_offset_m : float
         Half width of the uniform range offset of a dilate move from its parent (m).
+    twin_offset_m : float
+        Largest range offset of a twin move's new facet from its parent in the same
+        wedge (m; :mod:`erti.inference.moves.twin`, at least one range cell).
     mark_step_std : float
         Random-walk std of a mark move in transformed units (log albedo, log height, o).
     mark_flip_probability : float
@@ -267,6 +271,7 @@ class ReconstructionSettings:
             "group_mark": 0.0,
             "turn": 0.0,
             "tempered_wedge": 0.0,
+            "twin": 0.0,
         }
     )
     thin: int = 2
@@ -326,6 +331,7 @@ class ReconstructionSettings:
 
     shift_std_m: float = 0.02
     dilate_offset_m: float = 0.15
+    twin_offset_m: float = 0.2
     mark_step_std: float = 0.15
     mark_flip_probability: float = 0.1
     ceiling_step_std: float = 0.004
@@ -475,7 +481,6 @@ class ReconstructionSettings:
             "ceiling_albedo_shape",
             "ceiling_albedo_scale",
             "shift_std_m",
-            "dilate_offset_m",
             "mark_step_std",
             "ceiling_step_std",
             "turn_step_std",
@@ -505,6 +510,14 @@ class ReconstructionSettings:
             "occluded_ceiling_prior_mean",
         ):
             number(key)
+        # Offsets in range cells: bounded so that the cell count stays a machine integer.
+        for key in ("dilate_offset_m", "twin_offset_m"):
+            value = getattr(self, key)
+            need(
+                isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= 100,
+                key,
+                "a number in (0, 100] m",
+            )
         for key, limit in (("soft_core_m", 1e3), ("soft_core_penalty", 1e6)):
             value = getattr(self, key)
             need(

@@ -15,6 +15,7 @@ from erti.inference.moves.relocate import Relocate
 from erti.inference.moves.shift import Shift
 from erti.inference.moves.tempered_wedge import TemperedWedge
 from erti.inference.moves.turn import Turn
+from erti.inference.moves.twin import Twin
 
 __all__ = [
     "MOVES",
@@ -31,4 +32,5 @@ __all__ = [
     "Shift",
     "TemperedWedge",
     "Turn",
+    "Twin",
 ]
