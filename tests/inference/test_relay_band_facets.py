@@ -227,7 +227,7 @@ def test_follows_facets_is_validated():
         ReconstructionSettings(relay_band_follows_facets="yes")
     with pytest.raises(ErtiError, match="relay_band_gain_prior_std"):
         ReconstructionSettings(relay_band_gain_prior_std=0.0)
-    with pytest.raises(ErtiError, match="relay_band_gain_prior_std must be at most 1e6"):
+    with pytest.raises(ErtiError, match="relay_band_gain_prior_std must be in \\[1e-6, 1e6\\]"):
         ReconstructionSettings(relay_band_gain_prior_std=1e300)
     with pytest.raises(ErtiError, match="relay_band_gain_positive"):
         ReconstructionSettings(relay_band_gain_positive=1)

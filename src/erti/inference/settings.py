@@ -518,6 +518,14 @@ class ReconstructionSettings:
                 key,
                 "a number in (0, 100] m",
             )
+        # Lengths counted in range cells: bounded so that the count stays a machine integer.
+        for key in ("box_half_range_m", "hard_core_m", "neighbour_range_m"):
+            need(getattr(self, key) <= 1e3, key, "a positive number at most 1e3 m")
+        # The log albedo is drawn and stepped in log space: exp() of a mean beyond +-50 or
+        # of a step of std beyond 10 overflows the light (measured: a traceback at 1e9).
+        need(abs(self.log_albedo_mean) <= 50, "log_albedo_mean", "within +-50")
+        for key in ("log_albedo_std", "log_albedo_step_std", "mark_step_std"):
+            need(getattr(self, key) <= 10, key, "a positive number at most 10")
         for key, limit in (("soft_core_m", 1e3), ("soft_core_penalty", 1e6)):
             value = getattr(self, key)
             need(
@@ -526,14 +534,19 @@ class ReconstructionSettings:
                 f"a number in [0, {limit:g}]",
             )
         # The marginalised amplitudes are O(1) (relative to the light they scale): a prior
-        # std or mean beyond 1e6 underflows 1/std^2 or overflows mean^2/std^2 to NaN.
+        # std or mean beyond 1e6 underflows 1/std^2 or overflows mean^2/std^2 to NaN, a
+        # std below 1e-6 overflows 1/std^2 (measured: a traceback at 1e-300).
         for key in (
             "interreflection_prior_std",
             "relay_band_prior_std",
             "relay_band_gain_prior_std",
             "occluded_ceiling_prior_std",
         ):
-            need(getattr(self, key) <= NUISANCE_PRIOR_LIMIT, key, "at most 1e6")
+            need(
+                1 / NUISANCE_PRIOR_LIMIT <= getattr(self, key) <= NUISANCE_PRIOR_LIMIT,
+                key,
+                "in [1e-6, 1e6]",
+            )
         need(
             abs(self.occluded_ceiling_prior_mean) <= NUISANCE_PRIOR_LIMIT,
             "occluded_ceiling_prior_mean",
