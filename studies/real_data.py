@@ -501,9 +501,18 @@ def _terms_section(runs: dict, ref: Reconstruction, truth) -> list[str]:
         "wedges' nearest facets (board 49 %, mannequins 37 %, staircase_30s 31 %, "
         "staircase_60s 37 %, empty_room 30 %, big_empty_room 50 %), a half-metre that holds "
         "~8 % of the gated bins: what remains is the shape of the first returns, where a "
-        "board's edge, a rounded mannequin or a step's horizontal top meets a model of "
+        "board's edge, a rounded mannequin or two step fronts in one wedge meet a model of "
         "vertical planes across whole wedges; the part coherent across wedges stays "
-        "within +-140 in every range window (measured before the band)."
+        "within +-140 in every range window (measured before the band). That shape is each "
+        "wedge's own, not one the wedges share (`.venv/bin/python studies/first_return.py`, "
+        "the residuals aligned on each wedge's nearest facet): one profile common to all "
+        "wedges would remove 1-17 % of the first returns' excess (staircase_60s 1 %, board "
+        "3 %, mannequins 14 %; mannequin 62 % of its small 55), and one profile with a free "
+        "size per wedge at most 7-32 % (the leading singular value of the wedges-by-lags "
+        "residuals less its value for noise). So no term that reshapes every return alike "
+        "(the response's width or tail, a reflectance law, the wedge's angular weighting) "
+        "can take more than about a third of it: at most 309 of staircase_60s's 2591 "
+        "(chi^2/dof -0.012)."
     )
     add("")
     return L

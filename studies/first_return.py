@@ -1,0 +1,132 @@
+"""Is the first returns' misfit one shape shared by the wedges, or each wedge's own?
+
+The excess chi^2 of the 2020 fits gathers just behind each wedge's nearest facet
+(docs/results.md, "Where the remaining excess lies"). A term of the forward model that
+changes the shape of every return alike (the response's width or tail, a reflectance
+law other than Lambert's, the wedge's angular weighting) would leave residuals with one
+profile in range behind the nearest facet, of a size that follows each return's
+strength. This study reconstructs each file at the default settings (``--seed``) and
+aligns the normalised residuals ``z`` of the samples file on each wedge's nearest facet
+(the reported posterior-mean facets), lags ``FIRST_RETURN_M`` = -0.1..+0.4 m, as a
+matrix ``Z`` (wedges x lags). Printed per file:
+
+* the file's excess ``sum (z^2 - 1)`` over the gated bins, and the window's share;
+* *common*: what one profile shared by every wedge removes, ``sum_lag (sum_k z)^2 / n -
+  1`` (each lag's mean fitted; ``- 1`` per lag: its expectation for pure noise);
+* *rank one*: what one profile with a free amplitude per wedge removes, the leading
+  singular value squared of ``Z`` less its expectation for a matrix of unit-variance
+  noise of that shape (``(sqrt K + sqrt M)^2``, Marchenko-Pastur's edge); an upper
+  bound on what any one shape term with a per-wedge size could take;
+* with ``--profile``, the mean ``z`` and the mean ``z^2 - 1`` per lag.
+
+Run from the repo root: ``.venv/bin/python studies/first_return.py [FILES...] [--seed N]
+[--profile]`` (default files: the six 30 s files and the staircase at 10, 20 and 60 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+from _cli import run_study  # studies/_cli.py
+
+from erti.inference.run import reconstruct
+from erti.inference.settings import ReconstructionSettings
+from erti.io.read import read_measurement
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DATA = REPO_ROOT.parent / "shared" / "data" / "erti2020"
+FILES = (
+    "empty_room_30s",
+    "big_empty_room_30s",
+    "board_30s",
+    "mannequin_30s",
+    "mannequins_30s",
+    "staircase_10s",
+    "staircase_20s",
+    "staircase_30s",
+    "staircase_60s",
+)
+#: The window behind each wedge's nearest facet (m), as in studies/nuisance_evidence.py.
+FIRST_RETURN_M = (-0.1, 0.4)
+
+
+def aligned_residuals(z: np.ndarray, range_m: np.ndarray, nearest_m: dict[int, float]):
+    """``Z`` (wedges with a facet x lags) of the residuals about each nearest facet, NaN
+    where a bin is outside the gate or the histogram, and the lags' offsets (m)."""
+    step = float(np.median(np.diff(range_m)))
+    lags = np.arange(round(FIRST_RETURN_M[0] / step), round(FIRST_RETURN_M[1] / step))
+    rows = []
+    for k, d in sorted(nearest_m.items()):
+        i = int(np.argmin(np.abs(range_m - d))) + lags
+        ok = (i >= 0) & (i < z.shape[1])
+        row = np.full(lags.size, np.nan)
+        row[ok] = z[k, i[ok]]
+        row[row == 0] = np.nan  # ungated bins hold 0 in the samples file
+        rows.append(row)
+    return np.array(rows), lags * step
+
+
+def decompose(Z: np.ndarray) -> dict[str, float]:
+    """The window's excess, its common part and its rank-one part (module docstring)."""
+    ok = np.isfinite(Z)
+    excess = float(np.sum(Z[ok] ** 2 - 1))
+    n = ok.sum(axis=0)
+    s = np.where(ok, Z, 0.0).sum(axis=0)
+    use = n > 0
+    common = float(np.sum(s[use] ** 2 / n[use] - 1))
+    full = Z[:, ok.all(axis=0)]  # lags seen in every wedge, for the SVD
+    K, M = full.shape
+    lead = float(np.linalg.svd(full, compute_uv=False)[0] ** 2) if full.size else 0.0
+    rank_one = lead - (math.sqrt(K) + math.sqrt(M)) ** 2
+    return {"excess": excess, "common": common, "rank_one": rank_one, "lags_svd": M}
+
+
+def study_file(path: Path, seed: int, profile: bool) -> None:
+    meas = read_measurement(path)
+    with tempfile.TemporaryDirectory() as tmp:
+        samples = Path(tmp) / "samples.h5"
+        rec = reconstruct(meas, ReconstructionSettings(), seed=seed, samples_path=samples)
+        with h5py.File(samples, "r") as f:
+            z = f["fit/residuals"][()].astype(float)
+            range_m = f["fit/range_m"][()]
+    offset = len(rec.model.get("spots_left_out", ()))
+    nearest: dict[int, float] = {}
+    for fac in rec.facets:
+        k = fac.wedge - offset
+        nearest[k] = min(nearest.get(k, math.inf), fac.distance_m)
+    total = float(np.sum((z**2 - 1)[z != 0]))
+    Z, lag_m = aligned_residuals(z, range_m, nearest)
+    d = decompose(Z)
+    print(
+        f"{path.stem}: seed {seed}, excess {total:.0f}; first returns ({len(nearest)} wedges, "
+        f"{FIRST_RETURN_M[0]:+.1f}..{FIRST_RETURN_M[1]:+.1f} m) {d['excess']:.0f} "
+        f"({d['excess'] / total:.0%}); common profile {d['common']:.0f} "
+        f"({d['common'] / d['excess']:.0%} of the window's); rank one {d['rank_one']:.0f} "
+        f"({d['rank_one'] / d['excess']:.0%}; {d['lags_svd']} lags)",
+        flush=True,
+    )
+    if profile:
+        with np.errstate(invalid="ignore"):
+            mean = np.nanmean(Z, axis=0)
+            ex = np.nanmean(Z**2 - 1, axis=0)
+        for lag, m, e in zip(lag_m, mean, ex, strict=True):
+            print(f"  {100 * lag:+6.1f} cm  mean z {m:+.3f}  mean z^2 - 1 {e:+.3f}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("files", nargs="*", default=[str(DATA / f"{n}.mat") for n in FILES])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--profile", action="store_true")
+    args = parser.parse_args(argv)
+    for f in args.files:
+        study_file(Path(f), args.seed, args.profile)
+
+
+if __name__ == "__main__":
+    run_study(main)
