@@ -17,10 +17,18 @@ matrix ``Z`` (wedges x lags). Printed per file:
   singular value squared of ``Z`` less its expectation for a matrix of unit-variance
   noise of that shape (``(sqrt K + sqrt M)^2``, Marchenko-Pastur's edge); an upper
   bound on what any one shape term with a per-wedge size could take;
-* with ``--profile``, the mean ``z`` and the mean ``z^2 - 1`` per lag.
+* with ``--profile``, the mean ``z`` and the mean ``z^2 - 1`` per lag;
+* with ``--elevation``, the same along the body of the walls: in the wedges holding one
+  facet at least 2.5 m tall, each bin between the facet's range ``u`` and the smaller of
+  its top's range and the ceiling's is read as light from elevation
+  ``atan(sqrt(R^2 - u^2) / u)`` on the wall; per 7.5 deg of elevation, the mean ``z``
+  (its standard error ``1 / sqrt(n)`` for noise) and the part of the excess one mean per
+  elevation removes, ``n mean^2 - 1``. A reflectance other than Lambert's (more light
+  at normal incidence, or less) would show as a trend of the mean with elevation.
 
 Run from the repo root: ``.venv/bin/python studies/first_return.py [FILES...] [--seed N]
-[--profile]`` (default files: the six 30 s files and the staircase at 10, 20 and 60 s).
+[--profile] [--elevation]`` (default files: the six 30 s files and the staircase at 10,
+20 and 60 s).
 """
 
 from __future__ import annotations
@@ -86,7 +94,28 @@ def decompose(Z: np.ndarray) -> dict[str, float]:
     return {"excess": excess, "common": common, "rank_one": rank_one, "lags_svd": M}
 
 
-def study_file(path: Path, seed: int, profile: bool) -> None:
+#: Elevation bins of the wall-body profile (deg), and the walls it reads (m).
+ELEVATION_STEP_DEG, WALL_MIN_HEIGHT_M = 7.5, 2.5
+
+
+def elevation_profile(z, range_m, walls: dict[int, tuple[float, float]], ceiling_m: float):
+    """Per elevation bin: (lo_deg, hi_deg, n, sum z, sum z^2 - 1) along the walls' bodies
+    (``walls``: row index -> (range, height) of its one tall facet)."""
+    edges = np.arange(0.0, 90.0 + ELEVATION_STEP_DEG, ELEVATION_STEP_DEG)
+    n = np.zeros(edges.size - 1)
+    s1 = np.zeros_like(n)
+    s2 = np.zeros_like(n)
+    for k, (u, h) in walls.items():
+        sel = (range_m > u) & (range_m < min(math.hypot(u, h), ceiling_m)) & (z[k] != 0)
+        el = np.degrees(np.arctan2(np.sqrt(range_m[sel] ** 2 - u**2), u))
+        i = np.clip(np.digitize(el, edges) - 1, 0, n.size - 1)
+        np.add.at(n, i, 1)
+        np.add.at(s1, i, z[k][sel])
+        np.add.at(s2, i, z[k][sel] ** 2 - 1)
+    return [(edges[j], edges[j + 1], n[j], s1[j], s2[j]) for j in range(n.size) if n[j]]
+
+
+def study_file(path: Path, seed: int, profile: bool, elevation: bool = False) -> None:
     meas = read_measurement(path)
     with tempfile.TemporaryDirectory() as tmp:
         samples = Path(tmp) / "samples.h5"
@@ -110,6 +139,24 @@ def study_file(path: Path, seed: int, profile: bool) -> None:
         f"({d['rank_one'] / d['excess']:.0%}; {d['lags_svd']} lags)",
         flush=True,
     )
+    if elevation:
+        walls = {}
+        for k in nearest:
+            mine = [f for f in rec.facets if f.wedge - offset == k]
+            if len(mine) == 1 and mine[0].height_m >= WALL_MIN_HEIGHT_M:
+                walls[k] = (mine[0].distance_m, mine[0].height_m)
+        rows = elevation_profile(z, range_m, walls, rec.ceiling.height_m)
+        shared = sum(s1**2 / n - 1 for _, _, n, s1, _ in rows)
+        body = sum(s2 for *_, s2 in rows)
+        print(
+            f"  wall bodies ({len(walls)} wedges with one facet >= {WALL_MIN_HEIGHT_M} m): "
+            f"excess {body:.0f}, one mean per elevation removes {shared:.0f}"
+        )
+        for lo, hi, n, s1, s2 in rows:
+            print(
+                f"    {lo:4.1f}-{hi:4.1f} deg: mean z {s1 / n:+.3f} (se {1 / math.sqrt(n):.3f}), "
+                f"mean z^2 - 1 {s2 / n:+.3f}, {int(n)} bins"
+            )
     if profile:
         with np.errstate(invalid="ignore"):
             mean = np.nanmean(Z, axis=0)
@@ -123,9 +170,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("files", nargs="*", default=[str(DATA / f"{n}.mat") for n in FILES])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--elevation", action="store_true")
     args = parser.parse_args(argv)
     for f in args.files:
-        study_file(Path(f), args.seed, args.profile)
+        study_file(Path(f), args.seed, args.profile, args.elevation)
 
 
 if __name__ == "__main__":

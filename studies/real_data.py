@@ -512,7 +512,11 @@ def _terms_section(runs: dict, ref: Reconstruction, truth) -> list[str]:
         "residuals less its value for noise). So no term that reshapes every return alike "
         "(the response's width or tail, a reflectance law, the wedge's angular weighting) "
         "can take more than about a third of it: at most 309 of staircase_60s's 2591 "
-        "(chi^2/dof -0.012)."
+        "(chi^2/dof -0.012). Along the walls' bodies, read by elevation on the wall (`--"
+        "elevation`: wedges with one facet at least 2.5 m tall), one mean residual per 7.5 "
+        "deg of elevation removes 7-160 of the excess (0.5-7 % of a file's; empty_room 71, "
+        "staircase_60s 58, mannequins 160): a reflectance other than Lambert's is not what "
+        "is missing either."
     )
     add("")
     return L
