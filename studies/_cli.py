@@ -18,6 +18,15 @@ def parse_set(items: list[str]) -> dict:
         raise SystemExit(f"error: {exc}") from None
 
 
+def file_study_parser(doc: str, default_files: list[str]) -> argparse.ArgumentParser:
+    """The parser of a study run per data file: ``FILES...`` (default ``default_files``)
+    and ``--seed`` (the chain seed, default 0); the description is ``doc``'s first line."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("files", nargs="*", default=list(default_files))
+    parser.add_argument("--seed", type=int, default=0)
+    return parser
+
+
 def seed_list(text: str) -> list[int]:
     """A ``--seeds`` value: comma-separated non-negative integers (an argparse ``type``)."""
     try:

@@ -33,14 +33,13 @@ Run from the repo root: ``.venv/bin/python studies/first_return.py [FILES...] [-
 
 from __future__ import annotations
 
-import argparse
 import math
 import tempfile
 from pathlib import Path
 
 import h5py
 import numpy as np
-from _cli import run_study  # studies/_cli.py
+from _cli import file_study_parser, run_study  # studies/_cli.py
 
 from erti.inference.run import reconstruct
 from erti.inference.settings import ReconstructionSettings
@@ -166,9 +165,7 @@ def study_file(path: Path, seed: int, profile: bool, elevation: bool = False) ->
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("files", nargs="*", default=[str(DATA / f"{n}.mat") for n in FILES])
-    parser.add_argument("--seed", type=int, default=0)
+    parser = file_study_parser(__doc__, [str(DATA / f"{n}.mat") for n in FILES])
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--elevation", action="store_true")
     args = parser.parse_args(argv)

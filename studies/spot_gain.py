@@ -17,13 +17,12 @@ Run from the repo root: ``.venv/bin/python studies/spot_gain.py [FILES...] [--se
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 from pathlib import Path
 
 import h5py
 import numpy as np
-from _cli import run_study  # studies/_cli.py
+from _cli import file_study_parser, run_study  # studies/_cli.py
 
 from erti.inference.levels import prepare_levels
 from erti.inference.run import reconstruct
@@ -77,9 +76,7 @@ def study_file(path: Path, seed: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("files", nargs="*", default=[str(DATA / f"{n}.mat") for n in FILES])
-    parser.add_argument("--seed", type=int, default=0)
+    parser = file_study_parser(__doc__, [str(DATA / f"{n}.mat") for n in FILES])
     args = parser.parse_args(argv)
     for f in args.files:
         study_file(Path(f), args.seed)
