@@ -127,10 +127,15 @@ def test_demo_summary_matches_the_files(demo_run):
     [
         (["--scene", "no-such-scene"], "no-such-scene"),
         (["--iterations", "0"], "iterations"),
+        (["--seed", "-1"], "invalid seed -1"),
     ],
 )
 def test_demo_bad_options_give_one_line(tmp_path, capsys, argv, match):
-    assert main(["demo", "--output-dir", str(tmp_path / "d"), "--quiet", *argv]) == 2
+    try:
+        rc = main(["demo", "--output-dir", str(tmp_path / "d"), "--quiet", *argv])
+    except SystemExit as exc:  # argparse's errors exit
+        rc = exc.code
+    assert rc == 2
     err = capsys.readouterr().err
     assert err.startswith("erti: error: ") and err.count("\n") == 1, err
     assert match in err

@@ -21,9 +21,13 @@ from erti.reconstruction import load_reconstruction
 
 
 def _run(argv):
+    """Exit status, stdout and stderr of ``erti ARGV`` (argparse's errors exit)."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(argv)
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
     return code, out.getvalue(), err.getvalue()
 
 
@@ -58,6 +62,24 @@ def test_replay_user_errors_are_one_line(box_file, tmp_path):
         ["live", "--watch", str(tmp_path), "-o", str(tmp_path / "o.json"), "--adaptive"]
     )
     assert code == 2 and "--adaptive needs --replay" in err
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["--seed", "-1"], "invalid seed -1"),
+        (["--speed", "1e-300"], "speed must be 0 or at least 0.001"),
+        (["--speed", "-1"], "speed must be 0 or at least 0.001"),
+        (["--adaptive", "--max-dwell-s", "0"], "max dwell must be positive"),
+        (["--adaptive", "--dwell-step-s", "1e-300"], "at most 1000 checks per spot"),
+    ],
+)
+def test_impossible_replay_options_are_one_line(box_file, tmp_path, extra, words):
+    """Each was a traceback (or, for a maximum dwell of 0, the file's dwell silently)."""
+    out = tmp_path / "o.json"
+    code, _, err = _run(["live", "--replay", str(box_file), "-o", str(out), *extra])
+    assert code == 2 and err.count("\n") == 1 and words in err, err
+    assert not out.exists()
 
 
 def test_port_in_use_is_one_line_exit_2(box_file, tmp_path):

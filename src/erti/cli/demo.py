@@ -22,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+from erti.cli._inputs import seed_type
 from erti.errors import ErtiError
 
 __all__ = ["register", "run"]
@@ -54,7 +55,7 @@ def register(subparsers) -> None:
         default="staircase",
         help="built-in scene (see 'erti simulate --list') or a scene file (default staircase)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of photon noise and sampler (0)")
+    p.add_argument("--seed", type=seed_type, default=0, help="seed of photon noise and sampler (0)")
     p.add_argument(
         "--iterations",
         type=int,

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from erti.cli._inputs import seed_type
 from erti.errors import ErtiError
 
 
@@ -30,11 +31,14 @@ def register(subparsers) -> None:
         "--speed",
         type=float,
         default=0.0,
-        help="replay speed: 1 = one spot per dwell, 0 = as fast as possible (default)",
+        help="replay speed: 1 = one spot per dwell, 0 = as fast as possible (default); "
+        "otherwise at least 0.001",
     )
     p.add_argument("--spots", type=int, default=None, help="end after this many spots")
     p.add_argument("--serve", type=int, metavar="PORT", help="live view on 127.0.0.1:PORT")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--seed", type=seed_type, default=0, help="random seed, an integer >= 0 (default 0)"
+    )
     p.add_argument("--config", metavar="FILE", help="YAML/TOML reconstruction settings")
     p.add_argument(
         "--spot-span-rad",
@@ -114,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
             policy = None
             if args.adaptive:
                 policy = AdaptivePolicy(
-                    max_dwell_s=args.max_dwell_s or meas.dwell_s, step_s=args.dwell_step_s
+                    max_dwell_s=meas.dwell_s if args.max_dwell_s is None else args.max_dwell_s,
+                    step_s=args.dwell_step_s,
                 )
             result = replay(
                 meas,

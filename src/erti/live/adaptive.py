@@ -32,7 +32,10 @@ from erti.live.core import LiveReconstruction, WedgeCertainty
 from erti.live.thinning import dwell_ladder
 from erti.measurement import Measurement
 
-__all__ = ["AdaptivePolicy", "is_sure", "replay_adaptive"]
+__all__ = ["MAX_CHECKS_PER_SPOT", "AdaptivePolicy", "is_sure", "replay_adaptive"]
+
+#: Most checks of the stopping rule per spot (``step_s >= max_dwell_s / this``).
+MAX_CHECKS_PER_SPOT = 1000
 
 
 @dataclass(frozen=True)
@@ -44,7 +47,8 @@ class AdaptivePolicy:
     max_dwell_s : float
         Longest integration per spot (s).
     step_s : float
-        Integration between two checks (s); also the shortest dwell.
+        Integration between two checks (s); also the shortest dwell; in
+        ``[max_dwell_s / MAX_CHECKS_PER_SPOT, max_dwell_s]``.
     first_dwell_s : float or None
         Dwell of the first spot (s); default ``max_dwell_s / 2``.
     min_probability : float
@@ -63,8 +67,12 @@ class AdaptivePolicy:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.max_dwell_s) and self.max_dwell_s > 0):
             raise ErtiError(f"max dwell must be positive, got {self.max_dwell_s}")
-        if not 0 < self.step_s <= self.max_dwell_s:
-            raise ErtiError(f"dwell step must lie in (0, {self.max_dwell_s}] s, got {self.step_s}")
+        lo = self.max_dwell_s / MAX_CHECKS_PER_SPOT  # each check samples the wedge again
+        if not lo <= self.step_s <= self.max_dwell_s:
+            raise ErtiError(
+                f"dwell step must lie in [{lo:g}, {self.max_dwell_s:g}] s (at most "
+                f"{MAX_CHECKS_PER_SPOT} checks per spot), got {self.step_s}"
+            )
         if self.first_dwell_s is not None and not 0 < self.first_dwell_s <= self.max_dwell_s:
             raise ErtiError(f"first dwell must lie in (0, {self.max_dwell_s}] s")
         if not 0.5 < self.min_probability < 1:

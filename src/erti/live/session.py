@@ -21,7 +21,10 @@ from erti.live.spotfile import read_spot_file
 from erti.measurement import Measurement
 from erti.reconstruction import Reconstruction
 
-__all__ = ["Update", "replay", "watch"]
+__all__ = ["MIN_REPLAY_SPEED", "Update", "replay", "watch"]
+
+#: Slowest replay speed accepted (a thousandth of real time); 0 means as fast as possible.
+MIN_REPLAY_SPEED = 1e-3
 
 
 class Update(NamedTuple):
@@ -106,7 +109,7 @@ def replay(
         Seed of the sampler (and of the thinning with ``adaptive``).
     speed : float
         ``1``: one spot per dwell (real time), ``S``: ``S`` times faster, ``0``: as fast
-        as possible.
+        as possible; otherwise at least :data:`MIN_REPLAY_SPEED`.
     num_spots : int, optional
         Stop after this many spots (default all).
     adaptive : AdaptivePolicy, optional
@@ -121,8 +124,9 @@ def replay(
     Reconstruction
         The last map written.
     """
-    if speed < 0 or not math.isfinite(speed):
-        raise ErtiError(f"speed must be >= 0, got {speed}")
+    # below a thousandth of real time the waits overflow the clock (1e-300: a traceback)
+    if not (math.isfinite(speed) and (speed == 0 or speed >= MIN_REPLAY_SPEED)):
+        raise ErtiError(f"speed must be 0 or at least {MIN_REPLAY_SPEED:g}, got {speed}")
     n = meas.num_spots if num_spots is None else min(num_spots, meas.num_spots)
     if n < 2:
         raise ErtiError(f"need at least 2 spots to replay, got {n}")
