@@ -293,9 +293,7 @@ def _local(F, n, Fk, nk, k, p, lo, hi, buf):
         if Fk[i, 0] < 0 or Fk[i, 0] > G - 1:
             return -np.inf
     L = n.shape[0]
-    total = nk * p.log_beta
-    if p.soft_core_penalty > 0.0:
-        total += core
+    total = nk * p.log_beta + core  # core is -0.0 without a soft core: exact
     for row in range(k - 1, k + 2):
         if 0 <= row < L:
             total -= p.eta_per_cell * _row_cover(F, n, Fk, nk, k, row, p.box_half_cells, G, lo, hi)
@@ -337,9 +335,7 @@ def _full(F, n, p, lo, hi, buf):
         for i in range(n[k]):
             if F[k, i, 0] < 0 or F[k, i, 0] > G - 1:
                 return -np.inf
-        total += n[k] * p.log_beta
-        if p.soft_core_penalty > 0.0:
-            total += core
+        total += n[k] * p.log_beta + core
         total -= p.eta_per_cell * _row_cover(F, n, dummy, 0, -10, k, p.box_half_cells, G, lo, hi)
         total += _wedge_mark_logp(F, n, dummy, 0, -10, k, p, buf)
     return total

@@ -481,6 +481,8 @@ class ReconstructionSettings:
             "ceiling_albedo_shape",
             "ceiling_albedo_scale",
             "shift_std_m",
+            "dilate_offset_m",
+            "twin_offset_m",
             "mark_step_std",
             "ceiling_step_std",
             "turn_step_std",
@@ -510,16 +512,14 @@ class ReconstructionSettings:
             "occluded_ceiling_prior_mean",
         ):
             number(key)
-        # Offsets in range cells: bounded so that the cell count stays a machine integer.
-        for key in ("dilate_offset_m", "twin_offset_m"):
-            value = getattr(self, key)
-            need(
-                isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= 100,
-                key,
-                "a number in (0, 100] m",
-            )
         # Lengths counted in range cells: bounded so that the count stays a machine integer.
-        for key in ("box_half_range_m", "hard_core_m", "neighbour_range_m"):
+        for key in (
+            "box_half_range_m",
+            "hard_core_m",
+            "neighbour_range_m",
+            "dilate_offset_m",
+            "twin_offset_m",
+        ):
             need(getattr(self, key) <= 1e3, key, "a positive number at most 1e3 m")
         # The log albedo is drawn and stepped in log space: exp() of a mean beyond +-50 or
         # of a step of std beyond 10 overflows the light (measured: a traceback at 1e9).

@@ -58,15 +58,21 @@ class TwinParams(NamedTuple):
 
 
 @numba.njit(cache=True)
+def _is_twinned(rows, m, i, D):
+    """Whether ``rows[i]`` has another of ``rows[:m]`` ``1..D`` cells away."""
+    for j in range(m):
+        if j != i and 0 < abs(rows[i, 0] - rows[j, 0]) <= D:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
 def _twinned_in_rows(rows, m, D):
     """Number of ``rows[:m]`` with another of those rows ``1..D`` cells away."""
     c = 0
     for i in range(m):
-        for j in range(m):
-            d = abs(rows[i, 0] - rows[j, 0])
-            if j != i and 0 < d <= D:
-                c += 1
-                break
+        if _is_twinned(rows, m, i, D):
+            c += 1
     return c
 
 
@@ -85,13 +91,10 @@ def _twinned_index(F, n, D, r):
     c = 0
     for k in range(n.shape[0]):
         for i in range(n[k]):
-            for j in range(n[k]):
-                d = abs(F[k, i, 0] - F[k, j, 0])
-                if j != i and 0 < d <= D:
-                    if c == r:
-                        return k, i
-                    c += 1
-                    break
+            if _is_twinned(F[k], n[k], i, D):
+                if c == r:
+                    return k, i
+                c += 1
     return -1, -1
 
 
