@@ -8,18 +8,24 @@ from typing import NamedTuple
 
 import numpy as np
 
-from erti.reconstruction import Reconstruction
+from erti.reconstruction import FacetEstimate, Reconstruction
 
-__all__ = ["Agreement", "nearest_ranges_m", "range_agreement"]
+__all__ = ["Agreement", "nearest_facets", "nearest_ranges_m", "range_agreement"]
+
+
+def nearest_facets(result: Reconstruction) -> dict[int, FacetEstimate | None]:
+    """Each wedge index's nearest facet (None for a wedge without facets)."""
+    out: dict[int, FacetEstimate | None] = {w.index: None for w in result.wedges}
+    for f in result.facets:
+        g = out.get(f.wedge)
+        if g is None or f.distance_m < g.distance_m:
+            out[f.wedge] = f
+    return out
 
 
 def nearest_ranges_m(result: Reconstruction) -> dict[int, float]:
     """Nearest facet distance (m) per wedge index; NaN for a wedge without facets."""
-    out = {w.index: math.nan for w in result.wedges}
-    for f in result.facets:
-        r = out.get(f.wedge, math.nan)
-        out[f.wedge] = f.distance_m if math.isnan(r) else min(r, f.distance_m)
-    return out
+    return {k: math.nan if f is None else f.distance_m for k, f in nearest_facets(result).items()}
 
 
 class Agreement(NamedTuple):
@@ -34,27 +40,43 @@ class Agreement(NamedTuple):
         Common wedges.
     differences_m : ndarray of shape (num_wedges,)
         Nearest range of ``a`` minus that of ``b`` (NaN where either has none).
+    z : ndarray of shape (num_wedges,)
+        The same differences in units of the two facets' combined posterior standard
+        deviation, ``d / hypot(sd_a, sd_b)`` with ``sd`` each facet's
+        ``std["distance_m"]`` (NaN where either map has no facet; 0 where ``d`` is 0,
+        +-inf where ``d`` is not but both stds are). If both maps are independent draws
+        of calibrated posteriors of one scene, ``z`` is about standard normal.
     """
 
     fraction: float
     num_wedges: int
     differences_m: np.ndarray
+    z: np.ndarray
+
+    def within_uncertainty(self, z_max: float = 2.0) -> float:
+        """Share of the wedges where both maps have a facet whose nearest ranges differ
+        by at most ``z_max`` combined posterior standard deviations (NaN if none has;
+        about 0.954 for ``z_max = 2`` if the posteriors are calibrated)."""
+        z = self.z[~np.isnan(self.z)]
+        return float(np.mean(np.abs(z) <= z_max)) if z.size else math.nan
 
 
 def range_agreement(a: Reconstruction, b: Reconstruction, tolerance_m: float = 0.03) -> Agreement:
     """Agreement of the nearest-surface ranges of ``a`` and ``b`` (see :class:`Agreement`)."""
-    ra, rb = nearest_ranges_m(a), nearest_ranges_m(b)
-    common = sorted(set(ra) & set(rb))
-    agree, diffs = 0, []
+    fa, fb = nearest_facets(a), nearest_facets(b)
+    common = sorted(set(fa) & set(fb))
+    agree, diffs, zs = 0, [], []
     for k in common:
-        x, y = ra[k], rb[k]
-        if math.isnan(x) and math.isnan(y):
-            agree += 1
+        x, y = fa[k], fb[k]
+        if x is None or y is None:
+            agree += x is None and y is None
             diffs.append(math.nan)
-        elif math.isnan(x) or math.isnan(y):
-            diffs.append(math.nan)
-        else:
-            diffs.append(x - y)
-            agree += abs(x - y) <= tolerance_m
+            zs.append(math.nan)
+            continue
+        d = x.distance_m - y.distance_m
+        sd = math.hypot(x.std.get("distance_m", 0.0), y.std.get("distance_m", 0.0))
+        diffs.append(d)
+        zs.append(d / sd if sd > 0 else (0.0 if d == 0 else math.copysign(math.inf, d)))
+        agree += abs(d) <= tolerance_m
     frac = agree / len(common) if common else math.nan
-    return Agreement(frac, len(common), np.array(diffs))
+    return Agreement(frac, len(common), np.array(diffs), np.array(zs))
