@@ -10,6 +10,11 @@ missing) and measures, per scene and dwell:
   map has a facet). Each seed ``s`` is compared with the 60 s map of seed ``(s + 1) mod
   4`` (the next seed that has one), so the 60 s row is the seed-to-seed repeatability
   at equal dwell, the best any dwell can reach, and no map is compared with itself;
+* the same comparison **in units of the maps' own uncertainty**: the share of the
+  wedges with a facet in both maps whose nearest ranges differ by at most 2 combined
+  posterior standard deviations (:meth:`erti.live.compare.Agreement.within_uncertainty`;
+  95 % if both posteriors are calibrated), and the median posterior std of the nearest
+  range, which says what a 3 cm tolerance asks of the data;
 * the **ceiling** height: mean over seeds, the spread between seeds and the mean
   posterior std;
 * the **goodness of fit**: the reduced chi^2 of :func:`erti.batch.reduced_chi2`;
@@ -44,6 +49,7 @@ from erti.batch import Manifest, run_batch
 from erti.batch.table import record_from_result
 from erti.evaluate import evaluate
 from erti.io.atomic import atomic_path
+from erti.live.compare import nearest_facets, range_agreement
 from erti.reconstruction import Reconstruction, load_reconstruction
 from erti.simulate import load_scene_file
 from erti.steps import step_heights, truth_step_groups
@@ -54,33 +60,10 @@ SCENES = ("staircase", "empty_room", "board", "mannequin", "mannequins", "big_em
 DWELLS_S = (10, 20, 30, 60)
 SEEDS = (0, 1, 2, 3)
 AGREE_M = 0.03
+Z_MAX = 2.0  # |z| <= 2: 95.4 % of a standard normal
 RECOVER_M = 0.10
 TRUE_STEPS_M = (0.3, 0.6, 0.9)
 MAX_PNG_BYTES = 200_000
-
-
-def nearest_by_wedge(result: Reconstruction) -> dict[int, float]:
-    """Wedge index -> distance (m) of its nearest facet; wedges without one are absent."""
-    out: dict[int, float] = {}
-    for f in result.facets:
-        out[f.wedge] = min(out.get(f.wedge, math.inf), f.distance_m)
-    return out
-
-
-def agreement(a: Reconstruction, b: Reconstruction, tol_m: float = AGREE_M) -> float:
-    """Fraction of the wedges both maps cover whose nearest facets agree within ``tol_m``
-    (both present and within ``tol_m``, or both absent)."""
-    na, nb = nearest_by_wedge(a), nearest_by_wedge(b)
-    common = sorted({w.index for w in a.wedges} & {w.index for w in b.wedges})
-    if not common:
-        return math.nan
-    hits = 0
-    for k in common:
-        if k in na and k in nb:
-            hits += abs(na[k] - nb[k]) <= tol_m
-        else:
-            hits += k not in na and k not in nb
-    return hits / len(common)
 
 
 def _reference(results, scene: str, seed: int) -> Reconstruction | None:
@@ -91,6 +74,12 @@ def _reference(results, scene: str, seed: int) -> Reconstruction | None:
         if ref is not None:
             return ref
     return None
+
+
+def _nearest_sd_m(result: Reconstruction) -> float:
+    """Median over wedges of the nearest facet's posterior std of its distance (m)."""
+    sds = [f.std["distance_m"] for f in nearest_facets(result).values() if f is not None]
+    return statistics.median(sds) if sds else math.nan
 
 
 def _mean_sd(values) -> tuple[float, float]:
@@ -128,7 +117,8 @@ def analyse(batch_dir: Path, truth, scenes=SCENES) -> dict:
     table = {}
     for scene in scenes:
         for dwell in DWELLS_S:
-            agree, ceil, ceil_std, chi2, rhat, runtime = [], [], [], [], [], []
+            agree, within, near_sd = [], [], []
+            ceil, ceil_std, chi2, rhat, runtime = [], [], [], [], []
             steps, recovered = [], []
             failed = 0  # runs missing or failed
             for s in SEEDS:
@@ -137,7 +127,11 @@ def analyse(batch_dir: Path, truth, scenes=SCENES) -> dict:
                     failed += 1
                     continue
                 ref = _reference(results, scene, s)
-                agree.append(agreement(res, ref) if ref is not None else math.nan)
+                if ref is not None:
+                    a = range_agreement(res, ref, tolerance_m=AGREE_M)
+                    agree.append(a.fraction)
+                    within.append(a.within_uncertainty(Z_MAX))
+                near_sd += [_nearest_sd_m(res)]
                 row = rows[(scene, dwell, s)]
                 ceil.append(row.ceiling_height_m)
                 ceil_std.append(row.ceiling_height_std_m)
@@ -151,6 +145,8 @@ def analyse(batch_dir: Path, truth, scenes=SCENES) -> dict:
                     recovered.append(evaluate(res, truth, tolerance_m=RECOVER_M).recovered_fraction)
             table[(scene, dwell)] = {
                 "agree": _mean_sd(agree),
+                "within": _mean_sd(within),
+                "near_sd": statistics.median(near_sd) if near_sd else math.nan,
                 "ceiling": _mean_sd(ceil),
                 "ceiling_post_std": _mean_sd(ceil_std)[0],
                 "chi2": _mean_sd(chi2),
@@ -165,14 +161,16 @@ def analyse(batch_dir: Path, truth, scenes=SCENES) -> dict:
 
 def markdown(table) -> list[str]:
     L = [
-        "| scene | dwell (s) | agreement with 60 s (3 cm) | ceiling (m) mean ± sd over seeds "
+        "| scene | dwell (s) | agreement with 60 s (3 cm) | within 2 posterior sd of 60 s "
+        "| nearest-range posterior sd (cm, median) | ceiling (m) mean ± sd over seeds "
         "| ceiling posterior sd (m) | reduced chi² | max split R-hat (median) | runtime (s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (scene, dwell), m in table.items():
         fail = f" ({4 - m['failed']} of 4 seeds)" if m["failed"] else ""
         L.append(
             f"| {scene} | {dwell}{fail} | {m['agree'][0]:.0%} ± {m['agree'][1]:.0%} "
+            f"| {m['within'][0]:.0%} ± {m['within'][1]:.0%} | {100 * m['near_sd']:.1f} "
             f"| {m['ceiling'][0]:.3f} ± {m['ceiling'][1]:.3f} | {m['ceiling_post_std']:.3f} "
             f"| {m['chi2'][0]:.2f} ± {m['chi2'][1]:.2f} | {m['rhat']:.2f} | {m['runtime']:.1f} |"
         )

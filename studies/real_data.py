@@ -39,6 +39,7 @@ from erti.evaluate import evaluate
 from erti.io.atomic import atomic_path
 from erti.io.read import read_measurement
 from erti.io.reference2020 import read_reference_reconstruction
+from erti.live.compare import nearest_facets, range_agreement
 from erti.plotting import plot_fit, plot_measurement, plot_plan_view, plot_scene_3d
 from erti.reconstruction import FacetEstimate, Reconstruction, load_reconstruction
 from erti.simulate import builtin_scenes, load_scene, load_scene_file
@@ -467,20 +468,22 @@ def _terms_section(runs: dict, ref: Reconstruction, truth) -> list[str]:
     if "staircase_60s" in runs and dwells:
         add(
             "**The same map from every dwell**: nearest facet range per wedge against the "
-            "60 s reconstruction (wedges with a facet in both; agreement within 3 cm):"
+            "60 s reconstruction (`erti.live.compare.range_agreement`: agreement within "
+            "3 cm; *within 2 sd*: the wedges with a facet in both whose nearest ranges "
+            "differ by at most twice their combined posterior std, 95 % if both posteriors "
+            "are calibrated):"
         )
         add("")
-        add("| dwell | before | after |")
-        add("|---|---|---|")
+        add("| dwell | before | after | within 2 sd before | after |")
+        add("|---|---|---|---|---|")
         for name in dwells:
-            cells = []
+            cells, within = [], []
             for i in (0, 1):
-                ref60 = _nearest_m(runs["staircase_60s"][i])
-                got = _nearest_m(runs[name][i])
-                common = [k for k in ref60 if k in got]
-                agree = sum(abs(got[k] - ref60[k]) <= 0.03 for k in common)
-                cells.append(f"{agree}/{len(common)} ({100 * agree / max(len(common), 1):.0f} %)")
-            add(f"| {name} vs 60 s | {cells[0]} | {cells[1]} |")
+                a = range_agreement(runs[name][i], runs["staircase_60s"][i], tolerance_m=0.03)
+                agree = round(a.fraction * a.num_wedges)
+                cells.append(f"{agree}/{a.num_wedges} ({100 * a.fraction:.0f} %)")
+                within.append(f"{100 * a.within_uncertainty(2.0):.0f} %")
+            add(f"| {name} vs 60 s | {cells[0]} | {cells[1]} | {within[0]} | {within[1]} |")
         add("")
     add(
         "**Where the remaining excess lies** (at the defaults, seed 0; `.venv/bin/python "
@@ -614,11 +617,8 @@ def _fmt(x: float, spec: str = ".2f") -> str:
 
 
 def _nearest(result: Reconstruction) -> dict:
-    out: dict = {}
-    for f in result.facets:
-        if f.wedge not in out or f.distance_m < out[f.wedge].distance_m:
-            out[f.wedge] = f
-    return out
+    """Wedge -> its nearest facet (wedges without facets left out)."""
+    return {k: f for k, f in nearest_facets(result).items() if f is not None}
 
 
 def _wedge_table(ours: Reconstruction, ref: Reconstruction) -> tuple[list[str], list[int]]:
