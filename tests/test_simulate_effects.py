@@ -195,12 +195,20 @@ def test_synthetic_2020_file_has_no_visible_feature(data_dir):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known failure (docs/model.md): without late light the per-wedge late-light "
-    "amplitudes take part of the single-bounce ceiling's tail (~0.65 of a 2020-like level); "
-    "the term is off by default for this reason among others",
+    reason="known failure (docs/model.md, N.2): without late light the per-wedge late-light "
+    "amplitudes still report ~0.2 of a 2020-like level (a bias, not noise) and at 30 s "
+    "scatter by ~0.25 about it; the term is off by default for this reason among others",
 )
 def test_late_light_not_invented_when_absent(without_effects):
-    s = ReconstructionSettings(iterations=400, chains=1, late_light=True, interreflection=False)
+    """Measured (median amplitude over a 2020-like level, one chain): 0.43 and 0.14 at the
+    default budget (seeds 0, 1; at 400 moves, this test's budget before, 1.02 and 0.70,
+    with the facets not yet converged), and at 10x the dwell, where the
+    standard error of the median is ~0.05, 0.13, 0.27, 0.22 (seeds 0-2; with late light
+    1.17, 1.27). The column's exponent, measured on data whose only late light is the
+    single-bounce ceiling's, is that ceiling's (10, the bound), and its amplitudes take up
+    part of the fit's remaining misfit (chi^2/dof 1.015-1.036 at 10x the dwell); the
+    ceiling's albedo does not trade with them (0.92-0.97 with and without the term)."""
+    s = ReconstructionSettings(chains=1, late_light=True, interreflection=False)
     rec0 = reconstruct(without_effects, s, seed=0)
     late0 = np.array(rec0.model["nuisance"]["posterior_mean"]["late_light"])
     width = np.array([w.theta_max_rad - w.theta_min_rad for w in rec0.wedges])
