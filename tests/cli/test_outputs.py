@@ -123,7 +123,17 @@ def test_help_texts():
 
 def test_usage_errors_are_one_line():
     rc, _, err = _run(["reconstruct", "--no-such-option"])
-    assert rc == 2 and "unrecognized arguments" in _one_line(err)
+    assert _one_line(err) == (
+        "erti: error: erti reconstruct: unrecognized arguments: --no-such-option "
+        "(see erti reconstruct --help)"
+    )
+    assert rc == 2
+    rc, _, err = _run(["--no-such-option"])
+    assert rc == 2
+    want = "erti: error: unrecognized arguments: --no-such-option (see erti --help)"
+    assert _one_line(err) == want
+    rc, _, err = _run(["data", "list", "--no-such-option"])
+    assert rc == 2 and _one_line(err).startswith("erti: error: erti data list: unrecognized")
     rc, _, err = _run(["frobnicate"])
     assert rc == 2 and "invalid choice" in _one_line(err)
 

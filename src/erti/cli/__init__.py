@@ -38,8 +38,19 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (``erti: error: ...``)."""
 
     def error(self, message: str):
-        print(f"erti: error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        where = "" if self.prog == "erti" else f"{self.prog}: "
+        print(f"erti: error: {where}{message} (see {self.prog} --help)", file=sys.stderr)
         self.exit(2)
+
+
+def _own_parsers(parser: argparse.ArgumentParser) -> None:
+    """Let every (sub)command's namespace carry its parser (``_parser``), so that the
+    arguments it does not know are refused by it, with its own help to look at."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                sub.set_defaults(_parser=sub)
+                _own_parsers(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,13 +65,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in _COMMANDS:
         module.register(sub)
+    _own_parsers(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``erti`` console script; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        getattr(args, "_parser", parser).error(f"unrecognized arguments: {' '.join(extra)}")
     handler = getattr(args, "handler", None)
     if handler is None:
         parser.print_help()
