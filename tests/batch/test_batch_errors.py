@@ -35,7 +35,9 @@ def earlier(tmp_path):
 
 
 CASES = {
-    "not YAML": ("inputs: [a.h5\nseeds: [0", "not a YAML manifest"),
+    "not YAML": ("inputs: [a.h5\nseeds: [0", "malformed YAML"),
+    "duplicate key": ("inputs: ['{box}']\nseeds: [0]\nseeds: [1]\n", "duplicate key 'seeds'"),
+    "recursive alias": ("inputs: &x ['{box}', *x]\n", "contains itself"),
     "not a mapping": ("- a.h5\n", "must be a mapping"),
     "no inputs": ("seeds: [0]\n", "'inputs' must list"),
     "empty inputs": ("inputs: []\n", "'inputs' must list"),

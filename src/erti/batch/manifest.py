@@ -85,17 +85,14 @@ class Manifest:
 
 
 def load_manifest(path: str | os.PathLike) -> Manifest:
-    """Read and validate a YAML manifest (paths relative to its folder)."""
-    import yaml
+    """Read and validate a YAML manifest (paths relative to its folder), with the bounds
+    of :func:`erti.io.structured.parse_yaml` (duplicate keys, alias bombs, deep nesting)."""
+    from erti.io.structured import parse_yaml
 
     path = Path(path)
     if not path.is_file():
         raise ErtiError(f"{path}: no such manifest file")
-    try:
-        d = yaml.safe_load(path.read_text(encoding="utf-8", errors="replace"))
-    except yaml.YAMLError as exc:
-        first = str(exc).splitlines()[0] if str(exc) else "parse error"
-        raise ErtiError(f"{path}: not a YAML manifest ({first})") from None
+    d = parse_yaml(path.read_text(encoding="utf-8", errors="replace"), str(path))
     return Manifest.from_mapping(d, base_dir=path.resolve().parent, source=str(path))
 
 

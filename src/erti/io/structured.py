@@ -11,12 +11,17 @@ line:
 * all three: nesting deeper than the parser's recursion (``RecursionError``) and
   integers of thousands of digits (``ValueError``) become :class:`~erti.errors.ErtiError`.
 
+YAML numbers are read as YAML 1.2 reads them: PyYAML follows YAML 1.1, where ``1e-5``
+and ``1.0e5`` (no dot, or no sign in the exponent) are strings, so a setting written so
+was refused as "not a number". The loader adds the 1.2 core schema's floats.
+
 Messages are one line: the file, the problem and, for YAML, the line and column.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from typing import Any
 
@@ -48,8 +53,13 @@ def _flow_depth(text: str) -> int:
     return int(np.cumsum(step).max(initial=0))
 
 
+#: The YAML 1.2 core schema's floats that YAML 1.1 (PyYAML) reads as strings: an exponent
+#: without a dot in the mantissa or without a sign (``1e-5``, ``2E3``, ``1.5e5``).
+_FLOAT_1_2 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$")
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate mapping keys."""
+    """SafeLoader that refuses duplicate mapping keys and reads YAML 1.2 floats."""
 
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
@@ -68,6 +78,9 @@ class _StrictLoader(yaml.SafeLoader):
                     )
                 seen.add(key)
         return super().construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_1_2, list("-+0123456789."))
 
 
 def _expanded_size(node, memo: dict[int, int]) -> int:
