@@ -153,6 +153,31 @@ def test_tal_native_capture_without_erti_info(tmp_path):
     assert back.dwell_s == 1.0 and "dwell unknown" in back.provenance.notes
 
 
+@pytest.mark.parametrize(
+    "info",
+    [
+        "a: &a [x, x, x, x, x, x, x, x, x]\n"
+        + "".join(
+            f"{c}: &{c} [{', '.join(['*' + p] * 9)}]\n"
+            for p, c in zip("abcdefgh", "bcdefghi", strict=True)
+        ),
+        b"original_format: \xff\xfe\n",  # not UTF-8
+        "erti: [unclosed\n",
+    ],
+    ids=["alias bomb", "not utf-8", "malformed"],
+)
+def test_unreadable_scene_info_is_ignored_quickly(tmp_path, info):
+    """scene_info is a free note: one that is an alias bomb (9^9 values), not UTF-8 or
+    not YAML is read as no note (the geometry then comes from the laser points)."""
+    meas = _measurement(with_extras=False)
+    path = tmp_path / "m.hdf5"
+    write_tal(meas, path, spot_arc_radius_m=0.01)
+    _edit(path, "scene_info", info)
+    back = read_tal(path)
+    np.testing.assert_allclose(back.spot_angles_rad, meas.spot_angles_rad, atol=1e-12)
+    assert "spot angles from laser_grid_xyz" in back.provenance.notes
+
+
 def test_round_trip_through_tal(tmp_path):
     if os.environ.get("ERTI_REQUIRE_TAL") == "1":
         import tal.io as tal_io  # make test-tal: tal must be there

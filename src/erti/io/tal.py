@@ -207,7 +207,7 @@ def read_tal(path: str | os.PathLike) -> Measurement:
         times that include the first and last bounces, laser points not on an arc round
         the edge base, or data a Measurement refuses (negative or fractional counts...).
     """
-    import yaml
+    from erti.io.structured import parse_yaml
 
     h5py = _h5py()
     path = Path(path)
@@ -243,9 +243,11 @@ def read_tal(path: str | os.PathLike) -> Measurement:
         info_raw = _scalar(f, "scene_info")
     info = {}
     if info_raw is not None:
+        # the bounded parser (alias bombs, deep nesting); a malformed note is ignored
+        text = info_raw.decode(errors="replace") if isinstance(info_raw, bytes) else info_raw
         try:
-            info = yaml.safe_load(info_raw.decode() if isinstance(info_raw, bytes) else info_raw)
-        except yaml.YAMLError:
+            info = parse_yaml(str(text), f"{path}: scene_info")
+        except ErtiError:
             info = {}
     erti_info = (info or {}).get("erti") if isinstance(info, dict) else None
     erti_info = erti_info if isinstance(erti_info, dict) else {}
