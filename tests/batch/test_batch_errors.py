@@ -71,6 +71,13 @@ def test_bad_manifest_is_one_line_and_touches_nothing(case, inputs, earlier, tmp
     assert {p: p.read_bytes() for p in files} == files
 
 
+def test_manifest_not_utf8_is_one_line(tmp_path):
+    manifest = tmp_path / "m.yaml"
+    manifest.write_bytes(b"inputs: ['\xff\xfe.h5']\n")
+    rc, _, stderr = _run(["batch", str(manifest), "-o", str(tmp_path / "o")])
+    assert rc == 2 and stderr.count("\n") == 1 and "not UTF-8 text" in stderr, stderr
+
+
 def test_missing_manifest(tmp_path):
     rc, _, stderr = _run(["batch", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "o")])
     assert rc == 2 and "no such manifest file" in stderr

@@ -30,6 +30,9 @@ from erti.simulate import load_scene_file
         ("irf_fwhm_s: .inf", "irf_fwhm_s"),
         ("move_weights: {mark: .inf}", "move_weights.mark"),
         ("log_albedo_mean: .nan", "log_albedo_mean"),
+        ("log_albedo_std: 1e-300", "log_albedo_std"),
+        ("log_height_step_std: 1.0e-7", "log_height_step_std"),
+        ("orientation_std: 5e-7", "orientation_std"),
         ("hard_core_m: " + "9" * 400, "hard_core_m"),
     ],
 )

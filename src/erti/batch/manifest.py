@@ -87,12 +87,13 @@ class Manifest:
 def load_manifest(path: str | os.PathLike) -> Manifest:
     """Read and validate a YAML manifest (paths relative to its folder), with the bounds
     of :func:`erti.io.structured.parse_yaml` (duplicate keys, alias bombs, deep nesting)."""
+    from erti.io.files import read_text
     from erti.io.structured import parse_yaml
 
     path = Path(path)
     if not path.is_file():
         raise ErtiError(f"{path}: no such manifest file")
-    d = parse_yaml(path.read_text(encoding="utf-8", errors="replace"), str(path))
+    d = parse_yaml(read_text(path, "manifest"), str(path))
     return Manifest.from_mapping(d, base_dir=path.resolve().parent, source=str(path))
 
 

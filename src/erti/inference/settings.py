@@ -43,6 +43,8 @@ MAX_WIDTH_FACTOR = 10.0
 
 #: Largest prior std (and |mean|) of a marginalised nuisance amplitude.
 NUISANCE_PRIOR_LIMIT = 1e6
+#: Smallest prior std of a facet's marks (log albedo, log height, orientation).
+MIN_PRIOR_STD = 1e-6
 
 
 @dataclass(frozen=True)
@@ -526,6 +528,17 @@ class ReconstructionSettings:
         need(abs(self.log_albedo_mean) <= 50, "log_albedo_mean", "within +-50")
         for key in ("log_albedo_std", "log_albedo_step_std", "mark_step_std"):
             need(getattr(self, key) <= 10, key, "a positive number at most 10")
+        # The marks' prior stds square into their log density: below ~1e-154 a facet off
+        # the mean has log prior -inf (measured: NaN in the chain diagnostics at 1e-300).
+        for key in (
+            "log_albedo_std",
+            "log_albedo_step_std",
+            "log_height_std",
+            "log_height_step_std",
+            "orientation_std",
+            "orientation_step_std",
+        ):
+            need(getattr(self, key) >= MIN_PRIOR_STD, key, f"at least {MIN_PRIOR_STD:g}")
         for key, limit in (("soft_core_m", 1e3), ("soft_core_penalty", 1e6)):
             value = getattr(self, key)
             need(
