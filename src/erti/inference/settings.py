@@ -45,6 +45,15 @@ MAX_WIDTH_FACTOR = 10.0
 NUISANCE_PRIOR_LIMIT = 1e6
 #: Smallest prior std of a facet's marks (log albedo, log height, orientation).
 MIN_PRIOR_STD = 1e-6
+#: The settings that are the marks' prior stds (isolated facets and steps from neighbours).
+MARK_PRIOR_STDS = (
+    "log_albedo_std",
+    "log_albedo_step_std",
+    "log_height_std",
+    "log_height_step_std",
+    "orientation_std",
+    "orientation_step_std",
+)
 
 
 @dataclass(frozen=True)
@@ -472,12 +481,7 @@ class ReconstructionSettings:
             "box_half_range_m",
             "hard_core_m",
             "neighbour_range_m",
-            "log_albedo_std",
-            "log_albedo_step_std",
-            "log_height_std",
-            "log_height_step_std",
-            "orientation_std",
-            "orientation_step_std",
+            *MARK_PRIOR_STDS,
             "ceiling_height_shape",
             "ceiling_height_scale_m",
             "ceiling_albedo_shape",
@@ -530,14 +534,7 @@ class ReconstructionSettings:
             need(getattr(self, key) <= 10, key, "a positive number at most 10")
         # The marks' prior stds square into their log density: below ~1e-154 a facet off
         # the mean has log prior -inf (measured: NaN in the chain diagnostics at 1e-300).
-        for key in (
-            "log_albedo_std",
-            "log_albedo_step_std",
-            "log_height_std",
-            "log_height_step_std",
-            "orientation_std",
-            "orientation_step_std",
-        ):
+        for key in MARK_PRIOR_STDS:
             need(getattr(self, key) >= MIN_PRIOR_STD, key, f"at least {MIN_PRIOR_STD:g}")
         for key, limit in (("soft_core_m", 1e3), ("soft_core_penalty", 1e6)):
             value = getattr(self, key)
