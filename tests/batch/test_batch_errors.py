@@ -78,6 +78,11 @@ def test_manifest_not_utf8_is_one_line(tmp_path):
     assert rc == 2 and stderr.count("\n") == 1 and "not UTF-8 text" in stderr, stderr
 
 
+def test_manifest_that_is_a_folder_is_one_line(tmp_path):
+    rc, _, stderr = _run(["batch", str(tmp_path), "-o", str(tmp_path / "o")])
+    assert rc == 2 and stderr.count("\n") == 1 and "is a directory" in stderr, stderr
+
+
 def test_missing_manifest(tmp_path):
     rc, _, stderr = _run(["batch", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "o")])
     assert rc == 2 and "no such manifest file" in stderr

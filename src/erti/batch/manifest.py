@@ -91,9 +91,9 @@ def load_manifest(path: str | os.PathLike) -> Manifest:
     from erti.io.structured import parse_yaml
 
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise ErtiError(f"{path}: no such manifest file")
-    d = parse_yaml(read_text(path, "manifest"), str(path))
+    d = parse_yaml(read_text(path, "manifest"), str(path))  # a folder, a FIFO: one line
     return Manifest.from_mapping(d, base_dir=path.resolve().parent, source=str(path))
 
 
