@@ -184,6 +184,10 @@ def _bad(**changes):
         (_bad(cylinders__0__radius_m=0.0), "cylinders[0].radius_m"),
         (_bad(ceiling__height_m=0.0), "ceiling.height_m"),
         ("- just\n- a list\n", "must hold a mapping"),
+        # keys of mixed types (YAML allows integers): named, not a TypeError of sorting
+        ("{1: 2, x: 3, walls: []}\n", "unknown key 1"),
+        ("acquisition: {1: 2, x: 1, dwell_s: 1}\n", "unknown key acquisition.1"),
+        ("acquisition: {null: 2, 3: 4}\n", "unknown key acquisition.3"),
     ],
 )
 def test_scene_file_errors_name_the_key(tmp_path, text, key):

@@ -261,9 +261,12 @@ class Acquisition:
         if not isinstance(d, dict):
             raise ErtiError(f"{source}: acquisition must be a mapping, got {type(d).__name__}")
         allowed = [f.name for f in fields(cls)]
-        unknown = sorted(set(d) - set(allowed))
+        # keys of any type (YAML allows 1, null, true): compared as text, shown bounded
+        unknown = sorted(str(k) for k in set(d) - set(allowed))
         if unknown:
-            raise ErtiError(f"{source}: unknown key acquisition.{unknown[0]} (allowed: {allowed})")
+            raise ErtiError(
+                f"{source}: unknown key acquisition.{unknown[0][:40]} (allowed: {allowed})"
+            )
         obj = object.__new__(cls)  # validate with the file name before construction
         for f in fields(cls):
             object.__setattr__(obj, f.name, d.get(f.name, f.default))
@@ -278,9 +281,9 @@ _SCENE_KEYS = {"name", "description", "walls", "cylinders", "ceiling", "acquisit
 def _parse_scene_dict(d: Any, source: str, default_name: str) -> tuple[Scene, Acquisition]:
     if not isinstance(d, dict):
         raise ErtiError(f"{source}: a scene file must hold a mapping, got {type(d).__name__}")
-    unknown = sorted(set(d) - _SCENE_KEYS)
+    unknown = sorted(str(k) for k in set(d) - _SCENE_KEYS)  # keys of any type, as text
     if unknown:
-        raise ErtiError(f"{source}: unknown key {unknown[0]} (allowed: {sorted(_SCENE_KEYS)})")
+        raise ErtiError(f"{source}: unknown key {unknown[0][:40]} (allowed: {sorted(_SCENE_KEYS)})")
     description = d.get("description", "")
     if not isinstance(description, str):
         raise ErtiError(f"{source}: description must be a string")
