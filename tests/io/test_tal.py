@@ -205,3 +205,105 @@ def test_round_trip_through_tal(tmp_path):
     np.testing.assert_array_equal(back.counts, meas.counts)
     np.testing.assert_allclose(back.spot_angles_rad, meas.spot_angles_rad, atol=1e-12)
     assert back.bin_width_s == pytest.approx(meas.bin_width_s, rel=1e-15)
+
+
+def _edit_info(path, **changes):
+    """Change keys of erti's block in scene_info (``None`` deletes one)."""
+    import yaml
+
+    with h5py.File(path, "r+") as f:
+        info = yaml.safe_load(f["scene_info"][()].decode())
+        for key, value in changes.items():
+            if value is None:
+                info["erti"].pop(key, None)
+            else:
+                info["erti"][key] = value
+        del f["scene_info"]
+        f["scene_info"] = yaml.safe_dump(info)
+
+
+def _group(path, key):
+    with h5py.File(path, "r+") as f:
+        del f[key]
+        f.create_group(key)
+
+
+def _huge_h(path, key="H"):
+    with h5py.File(path, "r+") as f:  # declares 149 GiB in a file of a few kB
+        del f[key]
+        f.create_dataset(key, (10**6, 10**4, 1), "f8", chunks=(1000, 10, 1), compression="gzip")
+
+
+def _corrupt_h(path):
+    with h5py.File(path, "r+") as f:
+        data = f["H"][()]
+        del f["H"]
+        ds = f.create_dataset("H", data=data, chunks=(50, 6, 1), compression="gzip")
+        chunk = ds.id.get_chunk_info(1)
+    raw = bytearray(path.read_bytes())
+    raw[chunk.byte_offset + 4 : chunk.byte_offset + chunk.size - 4] = b"U" * (chunk.size - 8)
+    path.write_bytes(bytes(raw))
+
+
+@pytest.mark.parametrize(
+    ("damage", "words"),
+    [
+        (lambda p: _edit_info(p, spot_angles_rad="abc"), "erti.spot_angles_rad must be a list"),
+        (lambda p: _edit_info(p, spot_angles_rad=[[1], [2, 3]]), "erti.spot_angles_rad"),
+        (lambda p: _edit_info(p, bin_width_s="16 ps"), "erti.bin_width_s must be a number"),
+        (lambda p: _edit_info(p, bin_width_s=[1, 2]), "erti.bin_width_s must be a number"),
+        (lambda p: _edit_info(p, bin_width_s=10**400), "erti.bin_width_s must be finite"),
+        (lambda p: _edit_info(p, dwell_s={"a": 1}), "erti.dwell_s must be a number"),
+        (lambda p: _edit_info(p, first_bin_s="x"), "erti.first_bin_s must be a number"),
+        (lambda p: _edit_info(p, irf="abc"), "erti.irf must be a list of numbers"),
+        (lambda p: _edit_info(p, truth={"walls": 5}), "erti.truth: walls must be a list"),
+        (lambda p: _edit_info(p, provenance=[1]), "erti.provenance must be a mapping"),
+        (
+            lambda p: _edit_info(p, spot_angles_rad=None, edge_xyz="abc"),
+            "erti.edge_xyz must be a list",
+        ),
+        (
+            lambda p: _edit_info(p, spot_angles_rad=None, edge_xyz=[0, 0]),
+            "erti.edge_xyz must be 3 numbers",
+        ),
+        (lambda p: _edit(p, "H_format", np.array([4, 4])), "H_format must be a single number"),
+        (lambda p: _edit(p, "delta_t", np.array([1.0, 2.0])), "delta_t must be a single number"),
+        (
+            lambda p: (_edit_info(p, bin_width_s=None), _edit(p, "delta_t", "abc")),
+            "delta_t must be a single number",
+        ),
+        (
+            lambda p: _edit(p, "t_accounts_first_and_last_bounces", np.array([0, 1])),
+            "t_accounts_first_and_last_bounces must be a single number",
+        ),
+        (
+            lambda p: (_edit_info(p, first_bin_s=None), _edit(p, "t_start", "x")),
+            "t_start must be a single number",
+        ),
+        (lambda p: _group(p, "H"), "'H' must be a dataset, got a group"),
+        (
+            lambda p: (_edit_info(p, spot_angles_rad=None), _group(p, "laser_grid_xyz")),
+            "'laser_grid_xyz' must be a dataset",
+        ),
+        (
+            lambda p: (_edit_info(p, spot_angles_rad=None), _edit(p, "laser_grid_xyz", "abc")),
+            "laser_grid_xyz must be numeric",
+        ),
+        (_huge_h, "more than the memory budget"),
+        (_corrupt_h, "truncated or corrupt"),
+    ],
+)
+def test_malformed_captures_are_one_line_and_leave_the_output(tmp_path, capsys, damage, words):
+    """A tal capture made by another tool, damaged or with erti's scene_info edited: a
+    field of the wrong type is named in one line (exit 2), never a traceback, a
+    MemoryError or a silent default; the output file is left as it was."""
+    path = tmp_path / "m.hdf5"
+    write_tal(_measurement(), path)
+    damage(path)
+    out = tmp_path / "out.h5"
+    out.write_bytes(b"keep me")
+    assert main(["convert", str(path), "-o", str(out), "--to", "erti"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("erti: error: ") and err.count("\n") == 1, err
+    assert str(path) in err and words in err, err
+    assert out.read_bytes() == b"keep me"

@@ -49,6 +49,7 @@ from erti import __version__
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
 from erti.io.atomic import atomic_path
+from erti.limits import check_memory, short_repr
 from erti.measurement import Measurement, Provenance
 from erti.scene import Scene
 
@@ -185,16 +186,87 @@ def is_tal_capture(path: str | os.PathLike) -> bool:
         return False
 
 
-def _scalar(f, key: str):
-    """A dataset's scalar value, or None for an empty / absent one."""
+def _dataset(f, key: str, path: Path):
+    """Dataset ``key`` read whole, or None if absent or empty (``h5py.Empty``).
+
+    Refused in one line: a group or a link where a dataset should be, data kept outside
+    the file, a dataset larger than the memory budget.
+    """
     h5py = _h5py()
-    if key not in f:
+    link = f.get(key, getlink=True)
+    if link is None:
         return None
-    value = f[key][()]
-    if isinstance(value, h5py.Empty):
+    if isinstance(link, (h5py.ExternalLink, h5py.SoftLink)):
+        raise ErtiError(f"{path}: {key!r} is a link; erti reads only plain datasets")
+    ds = f[key]
+    if not isinstance(ds, h5py.Dataset):
+        raise ErtiError(f"{path}: {key!r} must be a dataset, got a group")
+    if ds.shape is None:
+        return None
+    if ds.is_virtual or ds.external:
+        raise ErtiError(f"{path}: dataset {key!r} keeps its data outside the file; not read")
+    # H becomes int64 counts once read: count those 8 bytes per element as well
+    extra = 8 if key == "H" else 0
+    nbytes = float(np.prod([float(n) for n in ds.shape])) * (ds.dtype.itemsize + extra)
+    check_memory(
+        nbytes, f"dataset {key!r} ({' x '.join(map(str, ds.shape))} {ds.dtype})", str(path)
+    )
+    return ds[()]
+
+
+def _scalar(f, key: str, path: Path) -> float | int | bool | None:
+    """A dataset's single number (tal's enums are integers), or None if absent or empty."""
+    value = _dataset(f, key, path)
+    if value is None:
         return None
     arr = np.asarray(value)
-    return arr.reshape(-1)[0].item() if arr.size == 1 else arr
+    if arr.dtype.kind not in "biuf" or arr.size != 1:
+        raise ErtiError(
+            f"{path}: {key} must be a single number, got {arr.dtype} of shape {arr.shape}"
+        )
+    return arr.reshape(-1)[0].item()
+
+
+def _note_text(value) -> str | None:
+    """scene_info as text, or None if it is not a string (a free note: then ignored)."""
+    if isinstance(value, np.ndarray) and value.size == 1:
+        value = value.reshape(-1)[0]
+    if isinstance(value, bytes):
+        return value.decode(errors="replace")
+    return value if isinstance(value, str) else None
+
+
+def _info_number(info: dict, key: str, path: Path) -> float | None:
+    """``scene_info`` ``erti.<key>``: a finite number, or None if absent or null."""
+    value = info.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ErtiError(f"{path}: scene_info erti.{key} must be a number, got {short_repr(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not math.isfinite(number):
+        raise ErtiError(f"{path}: scene_info erti.{key} must be finite, got {short_repr(value)}")
+    return number
+
+
+def _info_numbers(info: dict, key: str, path: Path) -> np.ndarray | None:
+    """``scene_info`` ``erti.<key>``: a list of numbers, or None if absent or null."""
+    value = info.get(key)
+    if value is None:
+        return None
+    if not isinstance(value, list) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    ):
+        raise ErtiError(
+            f"{path}: scene_info erti.{key} must be a list of numbers, got {short_repr(value)}"
+        )
+    try:
+        return np.asarray(value, dtype=float)
+    except OverflowError:
+        raise ErtiError(f"{path}: scene_info erti.{key} holds a huge integer") from None
 
 
 def read_tal(path: str | os.PathLike) -> Measurement:
@@ -203,50 +275,67 @@ def read_tal(path: str | os.PathLike) -> Measurement:
     Raises
     ------
     ErtiError
-        Not a tal capture, an ``H_format`` other than ``T_Li_Si`` with one sensor point,
-        times that include the first and last bounces, laser points not on an arc round
-        the edge base, or data a Measurement refuses (negative or fractional counts...).
+        One line naming the file and the problem: not a regular file or not a tal
+        capture, truncated or corrupt, an ``H_format`` other than ``T_Li_Si`` with one
+        sensor point, times that include the first and last bounces, laser points not on
+        an arc round the edge base, a field of the wrong type (a group for a dataset, text
+        for a number; in erti's ``scene_info`` too), data beyond the memory budget, or
+        data a Measurement refuses (negative or fractional counts...).
     """
+    from erti.io.files import check_input_file
     from erti.io.structured import parse_yaml
 
     h5py = _h5py()
     path = Path(path)
-    if not path.is_file():
-        raise ErtiError(f"{path}: no such file")
+    check_input_file(path, "tal capture")
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise ErtiError(f"{path}: cannot open HDF5 file ({exc})") from None
-    with f:
-        if "H" not in f:
-            raise ErtiError(f"{path}: not a tal capture (no 'H' dataset)")
-        fmt = _scalar(f, "H_format")
-        if fmt != _HFORMAT["T_Li_Si"]:
-            names = {v: k for k, v in _HFORMAT.items()}
-            raise ErtiError(
-                f"{path}: H_format {names.get(fmt, fmt)} is not an ERTI geometry "
-                "(erti reads T_Li_Si: many laser spots, one sensor point)"
-            )
-        H = np.asarray(f["H"][()])
-        if H.ndim != 3 or H.shape[2] != 1:
-            raise ErtiError(f"{path}: H must have shape (T, spots, 1), got {H.shape}")
-        if _scalar(f, "t_accounts_first_and_last_bounces"):
-            raise ErtiError(
-                f"{path}: times include the first and last bounces; erti needs them relative "
-                "to the pulse's return from the edge base"
-            )
-        delta_t = _scalar(f, "delta_t")
-        if delta_t is None:
-            raise ErtiError(f"{path}: delta_t is missing")
-        t_start = _scalar(f, "t_start")
-        lasers = np.asarray(f["laser_grid_xyz"][()], dtype=float) if "laser_grid_xyz" in f else None
-        info_raw = _scalar(f, "scene_info")
+    try:
+        with f:
+            if "H" not in f:
+                raise ErtiError(f"{path}: not a tal capture (no 'H' dataset)")
+            fmt = _scalar(f, "H_format", path)
+            if fmt != _HFORMAT["T_Li_Si"]:
+                names = {v: k for k, v in _HFORMAT.items()}
+                raise ErtiError(
+                    f"{path}: H_format {names.get(fmt, fmt)} is not an ERTI geometry "
+                    "(erti reads T_Li_Si: many laser spots, one sensor point)"
+                )
+            H = np.asarray(_dataset(f, "H", path))
+            if H.ndim != 3 or H.shape[2] != 1:
+                raise ErtiError(f"{path}: H must have shape (T, spots, 1), got {H.shape}")
+            if _scalar(f, "t_accounts_first_and_last_bounces", path):
+                raise ErtiError(
+                    f"{path}: times include the first and last bounces; erti needs them "
+                    "relative to the pulse's return from the edge base"
+                )
+            delta_t = _scalar(f, "delta_t", path)
+            if delta_t is None:
+                raise ErtiError(f"{path}: delta_t is missing")
+            t_start = _scalar(f, "t_start", path)
+            lasers = _dataset(f, "laser_grid_xyz", path)
+            if lasers is not None:
+                lasers = np.asarray(lasers)
+                if lasers.dtype.kind not in "iuf":
+                    raise ErtiError(f"{path}: laser_grid_xyz must be numeric, got {lasers.dtype}")
+                lasers = lasers.astype(float)
+            info_raw = _note_text(_dataset(f, "scene_info", path))
+    except ErtiError:
+        raise
+    except MemoryError:
+        raise ErtiError(f"{path}: out of memory while reading the HDF5 file") from None
+    except Exception as exc:  # h5py raises OSError/KeyError/... on damaged files
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ErtiError(
+            f"{path}: cannot read HDF5 file (truncated or corrupt?): {detail}"
+        ) from None
     info = {}
     if info_raw is not None:
         # the bounded parser (alias bombs, deep nesting); a malformed note is ignored
-        text = info_raw.decode(errors="replace") if isinstance(info_raw, bytes) else info_raw
         try:
-            info = parse_yaml(str(text), f"{path}: scene_info")
+            info = parse_yaml(info_raw, f"{path}: scene_info")
         except ErtiError:
             info = {}
     erti_info = (info or {}).get("erti") if isinstance(info, dict) else None
@@ -254,32 +343,42 @@ def read_tal(path: str | os.PathLike) -> Measurement:
     c = SPEED_OF_LIGHT_M_PER_S
     counts = H[:, :, 0].T
     notes = []
-    if erti_info.get("spot_angles_rad") is not None:
-        angles = np.asarray(erti_info["spot_angles_rad"], dtype=float)
-    else:
-        angles = _arc_angles(lasers, erti_info.get("edge_xyz"), counts.shape[0], path)
+    angles = _info_numbers(erti_info, "spot_angles_rad", path)
+    if angles is None:
+        edge = _info_numbers(erti_info, "edge_xyz", path)
+        angles = _arc_angles(lasers, edge, counts.shape[0], path)
         notes.append("spot angles from laser_grid_xyz about the edge base")
-    bin_width_s = float(erti_info.get("bin_width_s") or float(delta_t) / c)
+    bin_width_s = _info_number(erti_info, "bin_width_s", path)
+    if bin_width_s is None:
+        bin_width_s = float(delta_t) / c
     if "first_bin_s" in erti_info:
-        first_bin_s = erti_info["first_bin_s"]
+        first_bin_s = _info_number(erti_info, "first_bin_s", path)
     else:
         first_bin_s = None if t_start is None else float(t_start) / c
-    dwell_s = erti_info.get("dwell_s")
+    dwell_s = _info_number(erti_info, "dwell_s", path)
     if dwell_s is None:
         dwell_s = 1.0
         notes.append("dwell unknown (tal stores none): taken as 1 s")
-    irf = erti_info.get("irf")
-    truth = Scene.from_dict(erti_info["truth"]) if erti_info.get("truth") else None
+    irf = _info_numbers(erti_info, "irf", path)
+    truth = (
+        Scene.from_dict(erti_info["truth"], source=f"{path}: scene_info erti.truth")
+        if erti_info.get("truth")
+        else None
+    )
     prov = erti_info.get("provenance") or {}
+    if not isinstance(prov, dict):
+        raise ErtiError(
+            f"{path}: scene_info erti.provenance must be a mapping, got {short_repr(prov)}"
+        )
     if prov.get("notes"):
         notes.insert(0, str(prov["notes"]))
     return Measurement(
         counts=counts,
         bin_width_s=bin_width_s,
         spot_angles_rad=angles,
-        dwell_s=float(dwell_s),
+        dwell_s=dwell_s,
         first_bin_s=first_bin_s,
-        irf=None if irf is None else np.asarray(irf, dtype=float),
+        irf=irf,
         truth=truth,
         provenance=Provenance(
             source=str(path),
@@ -294,7 +393,9 @@ def _arc_angles(lasers, edge, num_spots: int, path: Path) -> np.ndarray:
     """Polar angles of the laser points about the edge base; they must lie on an arc."""
     if lasers is None or lasers.shape != (num_spots, 3):
         raise ErtiError(f"{path}: laser_grid_xyz must have shape ({num_spots}, 3)")
-    e = np.zeros(3) if edge is None else np.asarray(edge, dtype=float)
+    if edge is not None and edge.shape != (3,):
+        raise ErtiError(f"{path}: scene_info erti.edge_xyz must be 3 numbers [x, y, z]")
+    e = np.zeros(3) if edge is None else edge
     d = lasers - e
     radius = np.hypot(d[:, 0], d[:, 1])
     r0 = float(np.median(radius))
