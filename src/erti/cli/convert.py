@@ -46,8 +46,10 @@ def run(args: argparse.Namespace) -> int:
 
         meas = read_measurement(path)
     if args.to == "tal":
-        radius = args.spot_arc_radius_m
-        tal.write_tal(meas, args.output, spot_arc_radius_m=radius or tal.DEFAULT_SPOT_ARC_RADIUS_M)
+        radius = args.spot_arc_radius_m  # 0 is refused by write_tal, not taken as unset
+        if radius is None:
+            radius = tal.DEFAULT_SPOT_ARC_RADIUS_M
+        tal.write_tal(meas, args.output, spot_arc_radius_m=radius)
     else:
         if args.spot_arc_radius_m is not None:
             raise ErtiError("--spot-arc-radius-m applies only to --to tal")
