@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 from erti.cli._inputs import seed_type
 from erti.errors import ErtiError
+
+#: Dwell between checks of the stopping rule (s) when --dwell-step-s is not given (or the
+#: maximum dwell, if shorter: a file of 1 s spots is checked once per spot).
+DEFAULT_DWELL_STEP_S = 5.0
 
 
 def register(subparsers) -> None:
@@ -49,7 +54,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--on-bad-spot",
         choices=("skip", "stop"),
-        default="skip",
+        default=None,
         help="--watch: skip a bad spot file (default) or stop",
     )
     p.add_argument(
@@ -61,7 +66,11 @@ def register(subparsers) -> None:
         "--max-dwell-s", type=float, default=None, help="--adaptive: longest dwell per spot"
     )
     p.add_argument(
-        "--dwell-step-s", type=float, default=5.0, help="--adaptive: dwell between checks"
+        "--dwell-step-s",
+        type=float,
+        default=None,
+        help=f"--adaptive: dwell between checks (default {DEFAULT_DWELL_STEP_S:g} s, at most "
+        "the maximum dwell)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(handler=run)
@@ -83,6 +92,39 @@ def _printer(quiet: bool, server):
     return on_update
 
 
+def _check_mode_options(args: argparse.Namespace) -> None:
+    """Refuse options that the chosen mode would ignore, and a spot span out of range.
+
+    ``--max-dwell-s`` and ``--dwell-step-s`` apply only with ``--adaptive``,
+    ``--on-bad-spot`` only with ``--watch``; with ``--watch`` a ``--spot-span-rad`` gives
+    the step between spots without angles as ``span / (spots - 1)``, so it needs
+    ``--spots`` (a ``--replay`` file's span is checked by its reader).
+    """
+    from erti.constants import MIN_SPOT_SPAN_RAD
+
+    if not args.adaptive:
+        for option, value in (
+            ("--max-dwell-s", args.max_dwell_s),
+            ("--dwell-step-s", args.dwell_step_s),
+        ):
+            if value is not None:
+                raise ErtiError(f"{option} applies only with --adaptive (it would be ignored)")
+    if args.replay is not None and args.on_bad_spot is not None:
+        raise ErtiError("--on-bad-spot applies only to --watch (it would be ignored)")
+    if args.watch is not None and args.spot_span_rad is not None:
+        span = args.spot_span_rad
+        if not MIN_SPOT_SPAN_RAD <= span <= math.pi:
+            raise ErtiError(
+                f"--spot-span-rad must lie in [{MIN_SPOT_SPAN_RAD:.4f}, pi] rad (5 to 180 deg), "
+                f"got {span:g}"
+            )
+        if args.spots is None:
+            raise ErtiError(
+                "--spot-span-rad with --watch needs --spots (the step between spots without "
+                "angles is span / (spots - 1))"
+            )
+
+
 def run(args: argparse.Namespace) -> int:
     """Handle ``erti live``; returns the exit status."""
     from erti.cli._inputs import check_outputs
@@ -96,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         raise ErtiError(f"--spots must be at least 2, got {args.spots}")
     if args.adaptive and args.replay is None:
         raise ErtiError("--adaptive needs --replay (the counts are thinned from a file)")
+    _check_mode_options(args)
     recon = load_settings(args.config) if args.config else ReconstructionSettings()
     server = None
     if args.serve is not None:
@@ -117,9 +160,13 @@ def run(args: argparse.Namespace) -> int:
             )
             policy = None
             if args.adaptive:
+                longest = meas.dwell_s if args.max_dwell_s is None else args.max_dwell_s
+                step = args.dwell_step_s
+                if step is None and math.isfinite(longest) and longest > 0:
+                    step = min(DEFAULT_DWELL_STEP_S, longest)
                 policy = AdaptivePolicy(
-                    max_dwell_s=meas.dwell_s if args.max_dwell_s is None else args.max_dwell_s,
-                    step_s=args.dwell_step_s,
+                    max_dwell_s=longest,
+                    step_s=DEFAULT_DWELL_STEP_S if step is None else step,
                 )
             result = replay(
                 meas,
@@ -134,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             from erti.live.session import watch
 
-            span = args.spot_span_rad or DEFAULT_SPOT_SPAN_RAD
+            span = DEFAULT_SPOT_SPAN_RAD if args.spot_span_rad is None else args.spot_span_rad
 
             def settings_for(spot) -> LiveSettings:
                 return LiveSettings(
@@ -154,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
                 settings_for=settings_for,
                 seed=args.seed,
                 num_spots=args.spots,
-                on_bad_spot=args.on_bad_spot,
+                on_bad_spot=args.on_bad_spot or "skip",
                 on_update=on_update,
                 on_bad=lambda m: print(f"erti: warning: {m}", file=sys.stderr),
             )
