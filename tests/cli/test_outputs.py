@@ -197,3 +197,37 @@ def test_convert_and_live_do_not_overwrite_their_input(meas_file, argv):
     assert rc == 2 and ("is the input file" in err or "is a directory" in err), err
     _one_line(err)
     assert _unchanged(folder) == before
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["convert", "erti2020:board_10s", "--to", "erti", "-o", "{f}"],
+        ["convert", "erti2020:board_10s", "--to", "tal", "-o", "{f}"],
+        ["reconstruct", "erti2020:board_10s", "-o", "{f}", "--quiet"],
+        ["reconstruct", "erti2020:board_10s", "--samples", "{f}", "--quiet"],
+        ["live", "--replay", "erti2020:board_10s", "-o", "{f}", "--quiet"],
+    ],
+)
+@pytest.mark.parametrize("where", ["local", "cache"])
+def test_a_dataset_name_input_is_not_overwritten(data_dir, tmp_path, monkeypatch, argv, where):
+    """An input given by name (erti2020:NAME) was compared with the outputs as the text
+    'erti2020:...', so '-o' naming the very file it resolves to (a writable $ERTI_DATA
+    copy, or its place in the download cache) replaced the measurement with the output."""
+    import shutil
+
+    local, cache = tmp_path / "data", tmp_path / "cache"
+    local.mkdir()
+    cache.mkdir()
+    monkeypatch.setenv("ERTI_DATA", str(local))
+    monkeypatch.setenv("ERTI_DATA_CACHE", str(cache))
+    monkeypatch.setenv("ERTI_DATA_URL", "http://127.0.0.1:9/")  # no download here
+    target = (local if where == "local" else cache) / "board_10s.mat"
+    shutil.copyfile(data_dir / "board_10s.mat", target)
+    before = target.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = _run([a.format(f=target) for a in argv])
+    line = _one_line(err)
+    assert rc == 2 and "is the input file" in line and "erti2020:board_10s" in line, err
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache", "data"]  # nothing else

@@ -45,6 +45,23 @@ def _same_file(a: Path, b: Path) -> bool:
     return os.path.realpath(a) == os.path.realpath(b)
 
 
+def _input_files(inputs: Iterable) -> Iterable[tuple[str | os.PathLike, Path]]:
+    """Each input as (as given, file): a dataset name (``erti2020:NAME``) stands for the
+    local copy it resolves to and for its place in the download cache (no download)."""
+    from erti import datasets
+
+    for source in inputs:
+        if source is None:
+            continue
+        if datasets.is_dataset_name(source):
+            state = datasets.status(str(source))  # an unknown name: ErtiError, up front
+            if state.path is not None:
+                yield source, state.path
+            yield source, datasets.cache_dir() / state.file
+        else:
+            yield source, Path(source)
+
+
 def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: Iterable = ()) -> None:
     """Refuse unusable outputs before any work is done.
 
@@ -62,14 +79,16 @@ def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: Iterable
         unwritable folder, one of the inputs, or the same file as another output.
     """
     given = [(opt, Path(p)) for opt, p in outputs.items() if p is not None]
+    sources = list(_input_files(inputs))
     for opt, path in given:
         try:
             check_output_path(path)
         except ErtiError as exc:
             raise ErtiError(f"{opt} {exc}") from None
-        for source in inputs:
-            if source is not None and _same_file(path, Path(source)):
-                raise ErtiError(f"{opt} {path}: is the input file {source}; not overwritten")
+        for source, file in sources:
+            if _same_file(path, file):
+                named = source if str(source) == str(file) else f"{file} ({source})"
+                raise ErtiError(f"{opt} {path}: is the input file {named}; not overwritten")
     for i, (opt_a, a) in enumerate(given):
         for opt_b, b in given[i + 1 :]:
             if _same_file(a, b):
