@@ -231,3 +231,38 @@ def test_a_dataset_name_input_is_not_overwritten(data_dir, tmp_path, monkeypatch
     assert rc == 2 and "is the input file" in line and "erti2020:board_10s" in line, err
     assert target.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cache", "data"]  # nothing else
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "staircase", "-o", ""],
+        ["reconstruct", "{m}", "-o", "", "--quiet"],
+        ["reconstruct", "{m}", "-o", "r.json", "--config", "", "--quiet"],
+        ["reconstruct", "{m}", "-o", "r.json", "--samples", " ", "--quiet"],
+        ["reconstruct", "{m}", "-o", "r.json", "--report", "", "--quiet"],
+        ["plot", "{r}", "-o", ""],
+        ["plot", "{r}", "-o", "figs", "--measurement", ""],
+        ["report", "{r}", "-o", ""],
+        ["export", "{r}", "-o", ""],
+        ["convert", "{m}", "--to", "erti", "-o", ""],
+        ["live", "--replay", "{m}", "-o", ""],
+        ["live", "--replay", "", "-o", "l.json"],
+        ["live", "--replay", "{m}", "-o", "l.json", "--config", ""],
+        ["batch", "{r}", "-o", ""],
+        ["demo", "--output-dir", ""],
+    ],
+)
+def test_an_empty_path_is_refused(meas_file, tmp_path, monkeypatch, argv):
+    """'-o "$OUT"' with OUT unset: reconstruct took -o '' (and --config '') as not given,
+    plot and demo wrote their files into the current folder; the others said '-o .: is a
+    directory'. An empty path is now a usage error, before any work."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    result = tmp_path / "r.json"
+    result.write_text("{}")
+    rc, _, err = _run([a.format(m=meas_file, r=result) for a in argv])
+    line = _one_line(err)
+    assert rc == 2 and "empty path" in line, err
+    assert list(work.iterdir()) == []

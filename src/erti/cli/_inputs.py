@@ -36,6 +36,14 @@ def seed_type(text: str) -> int:
     return value
 
 
+def path_arg(text: str) -> str:
+    """argparse type of a file or folder option: any path but the empty one (an unset
+    shell variable, ``-o "$OUT"``, would otherwise mean 'here', or 'not given')."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty path")
+    return text
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         if a.exists() and b.exists():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from erti.cli._inputs import path_arg
 from erti.errors import ErtiError
 
 
@@ -23,7 +24,9 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("manifest", metavar="MANIFEST", help="YAML manifest")
-    p.add_argument("-o", "--output", metavar="DIR", required=True, help="batch folder")
+    p.add_argument(
+        "-o", "--output", metavar="DIR", required=True, type=path_arg, help="batch folder"
+    )
     p.add_argument(
         "--scheduler",
         metavar="tcp://HOST:PORT",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from erti.cli._inputs import path_arg
 from erti.errors import ErtiError
 
 
@@ -20,7 +21,9 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("input", metavar="IN", help="measurement file or dataset name")
-    p.add_argument("-o", "--output", metavar="OUT", required=True, help="file to write")
+    p.add_argument(
+        "-o", "--output", metavar="OUT", required=True, type=path_arg, help="file to write"
+    )
     p.add_argument("--to", choices=("tal", "erti"), required=True, help="output format")
     p.add_argument(
         "--spot-arc-radius-m",

@@ -22,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from erti.cli._inputs import seed_type
+from erti.cli._inputs import path_arg, seed_type
 from erti.errors import ErtiError
 
 __all__ = ["register", "run"]
@@ -47,7 +47,11 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument(
-        "--output-dir", metavar="DIR", default="out/demo", help="output folder (default out/demo)"
+        "--output-dir",
+        metavar="DIR",
+        default="out/demo",
+        type=path_arg,
+        help="output folder (default out/demo)",
     )
     p.add_argument(
         "--scene",

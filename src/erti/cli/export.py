@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from erti.cli._inputs import path_arg
+
 
 def register(subparsers) -> None:
     """Add the ``export`` subcommand."""
@@ -16,6 +18,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "-o",
         "--output",
+        type=path_arg,
         metavar="FILE",
         required=True,
         help="file to write; its extension chooses the format (.ply .obj .glb .npz .png)",

@@ -7,7 +7,7 @@ import math
 import sys
 from pathlib import Path
 
-from erti.cli._inputs import seed_type
+from erti.cli._inputs import path_arg, seed_type
 from erti.errors import ErtiError
 
 #: Dwell between checks of the stopping rule (s) when --dwell-step-s is not given (or the
@@ -27,11 +27,18 @@ def register(subparsers) -> None:
         ),
     )
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--replay", metavar="FILE", help="replay a measurement (.mat or .h5)")
     src.add_argument(
-        "--watch", metavar="DIR", help="take spot files (.npz, see docs/live.md) from DIR"
+        "--replay", metavar="FILE", type=path_arg, help="replay a measurement (.mat or .h5)"
     )
-    p.add_argument("-o", "--output", metavar="OUT.json", required=True, help="the current map")
+    src.add_argument(
+        "--watch",
+        metavar="DIR",
+        type=path_arg,
+        help="take spot files (.npz, see docs/live.md) from DIR",
+    )
+    p.add_argument(
+        "-o", "--output", metavar="OUT.json", required=True, type=path_arg, help="the current map"
+    )
     p.add_argument(
         "--speed",
         type=float,
@@ -44,7 +51,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--seed", type=seed_type, default=0, help="random seed, an integer >= 0 (default 0)"
     )
-    p.add_argument("--config", metavar="FILE", help="YAML/TOML reconstruction settings")
+    p.add_argument(
+        "--config", metavar="FILE", type=path_arg, help="YAML/TOML reconstruction settings"
+    )
     p.add_argument(
         "--spot-span-rad",
         type=float,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from erti.cli._inputs import path_arg
 from erti.errors import ErtiError
 
 
@@ -21,11 +22,17 @@ def register(subparsers) -> None:
     p.add_argument("result", metavar="RESULT.json", help="reconstruction (or reference .mat)")
     p.add_argument(
         "--measurement",
+        type=path_arg,
         metavar="FILE",
         help="the measurement (default: the result's input file, if readable)",
     )
     p.add_argument(
-        "-o", "--output", metavar="DIR", required=True, help="output folder (created if missing)"
+        "-o",
+        "--output",
+        metavar="DIR",
+        required=True,
+        type=path_arg,
+        help="output folder (created if missing)",
     )
     p.add_argument("--svg", action="store_true", help="also write SVG versions")
     p.set_defaults(handler=run)

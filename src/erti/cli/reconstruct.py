@@ -10,7 +10,7 @@ import sys
 import threading
 from pathlib import Path
 
-from erti.cli._inputs import check_outputs, file_sha256, seed_type
+from erti.cli._inputs import check_outputs, file_sha256, path_arg, seed_type
 from erti.errors import ErtiError
 
 
@@ -29,6 +29,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "-o",
         "--output",
+        type=path_arg,
         metavar="OUT.json",
         help="result file (default: INPUT's name with .erti.json, here)",
     )
@@ -46,6 +47,7 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--config",
+        type=path_arg,
         metavar="FILE",
         help="YAML/TOML/JSON file of settings (--print-config lists them; see docs/inference.md)",
     )
@@ -64,9 +66,14 @@ def register(subparsers) -> None:
         "angles (default 0.95*pi; at least 5 deg)",
     )
     p.add_argument(
-        "--samples", metavar="OUT.h5", help="also keep the posterior samples (erti-samples HDF5)"
+        "--samples",
+        metavar="OUT.h5",
+        type=path_arg,
+        help="also keep the posterior samples (erti-samples HDF5)",
     )
-    p.add_argument("--report", metavar="REPORT.html", help="also write the HTML report")
+    p.add_argument(
+        "--report", metavar="REPORT.html", type=path_arg, help="also write the HTML report"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--print-config",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from erti.cli._inputs import path_arg
+
 
 def register(subparsers) -> None:
     """Add the ``report`` subcommand."""
@@ -16,11 +18,17 @@ def register(subparsers) -> None:
     p.add_argument("result", metavar="RESULT.json", help="reconstruction (or reference .mat)")
     p.add_argument(
         "--measurement",
+        type=path_arg,
         metavar="FILE",
         help="the measurement (default: the result's input file, if readable)",
     )
     p.add_argument(
-        "-o", "--output", metavar="REPORT.html", required=True, help="the HTML file to write"
+        "-o",
+        "--output",
+        metavar="REPORT.html",
+        required=True,
+        type=path_arg,
+        help="the HTML file to write",
     )
     p.set_defaults(handler=run)
 

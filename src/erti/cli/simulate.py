@@ -8,7 +8,7 @@ import secrets
 
 import numpy as np
 
-from erti.cli._inputs import check_outputs, seed_type
+from erti.cli._inputs import check_outputs, path_arg, seed_type
 from erti.errors import ErtiError
 
 
@@ -23,7 +23,13 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("scene", nargs="?", metavar="SCENE", help="scene file or built-in name")
-    p.add_argument("-o", "--output", metavar="OUT.h5", help="measurement file to write (erti HDF5)")
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT.h5",
+        type=path_arg,
+        help="measurement file to write (erti HDF5)",
+    )
     p.add_argument(
         "--seed",
         type=seed_type,
