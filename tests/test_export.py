@@ -154,3 +154,39 @@ def test_cli_export(ref, tmp_path, capsys):
         assert err.startswith("erti: error: ") and err.count("\n") == 1, err
         assert out.read_bytes() == before
     assert not (tmp_path / "room.stl").exists()
+
+
+@pytest.mark.parametrize(
+    ("name", "option", "words"),
+    [
+        ("room.ply", ["--cell-size-m", "0.1"], "--cell-size-m applies only to an occupancy grid"),
+        ("room.glb", ["--cell-size-m", "nan"], "--cell-size-m applies only to an occupancy grid"),
+        ("room.obj", ["--weighted"], "--weighted applies only to an occupancy grid"),
+        ("room.obj", ["--binary"], "--binary applies only to .ply, not .obj"),
+        ("grid.npz", ["--binary"], "--binary applies only to .ply, not .npz"),
+    ],
+)
+def test_cli_export_refuses_options_of_the_other_format(ref, tmp_path, capsys, name, option, words):
+    """Each was ignored without a word (exit 0: an ASCII .obj for --binary, a mesh for a
+    cell size, even a NaN one)."""
+    result = tmp_path / "result.json"
+    ref.save_json(result)
+    out = tmp_path / name
+    assert main(["export", str(result), "-o", str(out), *option]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("erti: error: ") and err.count("\n") == 1 and words in err, err
+    assert not out.exists()
+
+
+def test_cli_export_grid_options_still_apply(ref, tmp_path, capsys):
+    facets = tuple(replace(f, existence_probability=0.4) for f in ref.facets)
+    result = tmp_path / "result.json"
+    replace(ref, facets=facets).save_json(result)
+    out = tmp_path / "grid.npz"
+    assert main(["export", str(result), "-o", str(out), "--cell-size-m", "0.1", "--weighted"]) == 0
+    with np.load(out) as z:
+        assert float(z["cell_size_m"]) == 0.1
+        assert z["occupancy"].shape == occupancy_grid(ref, cell_size_m=0.1).occupancy.shape
+        assert set(np.unique(z["occupancy"])) == {0.0, np.float32(0.4)}
+    assert main(["export", str(result), "-o", str(tmp_path / "room.ply"), "--binary"]) == 0
+    assert (tmp_path / "room.ply").read_bytes().startswith(b"ply\nformat binary_little_endian")

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from erti.cli._inputs import path_arg
 
+#: Occupancy cell size (m) when --cell-size-m is not given.
+DEFAULT_CELL_SIZE_M = 0.05
+
 
 def register(subparsers) -> None:
     """Add the ``export`` subcommand."""
@@ -24,12 +27,16 @@ def register(subparsers) -> None:
         help="file to write; its extension chooses the format (.ply .obj .glb .npz .png)",
     )
     p.add_argument(
-        "--cell-size-m", type=float, default=0.05, help="occupancy cell size (m, default 0.05)"
+        "--cell-size-m",
+        type=float,
+        default=None,
+        help=f"occupancy cell size (m, default {DEFAULT_CELL_SIZE_M:g}; .npz and .png only)",
     )
     p.add_argument(
         "--weighted",
         action="store_true",
-        help="occupancy cells hold the facets' existence probability instead of 1",
+        help="occupancy cells hold the facets' existence probability instead of 1 (.npz and "
+        ".png only)",
     )
     p.add_argument("--binary", action="store_true", help="binary PLY instead of ASCII")
     p.set_defaults(handler=run)
@@ -49,13 +56,23 @@ def run(args) -> int:
         raise ErtiError(
             f"{args.output}: unknown export format {suffix or '(none)'!r} (use {known})"
         )
+    # options of the other kind of output would be ignored: refuse them
+    if suffix in MESH_FORMATS:
+        for option, given in (("--cell-size-m", args.cell_size_m is not None),
+                              ("--weighted", args.weighted)):  # fmt: skip
+            if given:
+                raise ErtiError(
+                    f"{option} applies only to an occupancy grid (.npz, .png), not {suffix}"
+                )
+    if args.binary and suffix != ".ply":
+        raise ErtiError(f"--binary applies only to .ply, not {suffix}")
     check_outputs({"-o": args.output}, inputs=[args.result])
     result = load_result(args.result)
     print(
         export_result(
             result,
             args.output,
-            cell_size_m=args.cell_size_m,
+            cell_size_m=DEFAULT_CELL_SIZE_M if args.cell_size_m is None else args.cell_size_m,
             weighted=args.weighted,
             binary_ply=args.binary,
         )
