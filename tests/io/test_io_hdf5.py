@@ -175,3 +175,20 @@ def test_invalid_contents_name_the_file(tmp_path):
     _tamper(path, negate)
     with pytest.raises(ErtiError, match=r"m\.h5: counts must be non-negative"):
         read_hdf5(path)
+
+
+@pytest.mark.parametrize("key", ["truth", "provenance"])
+def test_a_dataset_where_a_group_belongs_is_named(tmp_path, key):
+    """A 'truth' dataset was 'cannot read HDF5 file (truncated or corrupt?): Can't iterate
+    over a scalar dataset', a 'provenance' one 'missing attribute provenance/source'."""
+    path = tmp_path / "m.h5"
+    write_measurement(_measurement(), path)
+
+    def swap(f):
+        if key in f:
+            del f[key]
+        f[key] = 1.0
+
+    _tamper(path, swap)
+    with pytest.raises(ErtiError, match=rf"m\.h5: '{key}' must be a group, got a dataset$"):
+        read_hdf5(path)

@@ -206,6 +206,14 @@ def _dataset(f, key: str, path: Path, ndim: int) -> np.ndarray:
     return np.asarray(ds[()])
 
 
+def _group(f, key: str, path: Path):
+    """The group ``key`` (a dataset of that name is refused, naming it)."""
+    obj = f[key]
+    if not isinstance(obj, _h5py().Group):
+        raise ErtiError(f"{path}: {key!r} must be a group, got a dataset")
+    return obj
+
+
 def _read_truth(group, path: Path) -> Scene:
     _check_links(group, path, "truth/")
     text = _str_attr(group, "scene_json", path, "truth/")
@@ -271,10 +279,10 @@ def read_hdf5(path: str | os.PathLike) -> Measurement:
             first_known = _bool_attr(f, "first_bin_known", path)
             first_bin_s = _float_attr(f, "first_bin_s", path) if first_known else None
             irf = _dataset(f, "irf", path, 1) if "irf" in f else None
-            truth = _read_truth(f["truth"], path) if "truth" in f else None
+            truth = _read_truth(_group(f, "truth", path), path) if "truth" in f else None
             if "provenance" not in f:
                 raise ErtiError(f"{path}: missing group 'provenance'")
-            prov = f["provenance"]
+            prov = _group(f, "provenance", path)
             provenance = Provenance(
                 **{
                     k: _str_attr(prov, k, path, "provenance/")
