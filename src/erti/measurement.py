@@ -193,7 +193,10 @@ class Measurement:
         object.__setattr__(self, "spot_angles_rad", angles)
 
         if self.irf is not None:
-            irf = np.asarray(self.irf, dtype=float)
+            raw = np.asarray(self.irf)
+            if raw.dtype.kind not in "iuf":  # true/false, text, complex: not a response
+                raise ErtiError(f"{src}: irf must be numeric samples, got dtype {raw.dtype}")
+            irf = raw.astype(float)
             if irf.ndim != 1 or irf.size % 2 != 1:
                 raise ErtiError(f"{src}: irf must be 1-D with an odd number of samples")
             longest = max(2 * counts.shape[1] + 1, 1001)

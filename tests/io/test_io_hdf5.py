@@ -192,3 +192,20 @@ def test_a_dataset_where_a_group_belongs_is_named(tmp_path, key):
     _tamper(path, swap)
     with pytest.raises(ErtiError, match=rf"m\.h5: '{key}' must be a group, got a dataset$"):
         read_hdf5(path)
+
+
+@pytest.mark.parametrize("value", [np.array([True, False, True]), np.array([b"a", b"b", b"c"])])
+def test_an_irf_that_is_not_numbers_is_refused(tmp_path, value):
+    """A true/false IRF was read as the samples 1, 0, 1 (normalised to 0.5, 0, 0.5)."""
+    path = tmp_path / "m.h5"
+    write_measurement(_measurement(), path)
+
+    def swap(f):
+        del f["irf"]
+        f["irf"] = value
+
+    _tamper(path, swap)
+    with pytest.raises(ErtiError, match=r"m\.h5: .*irf"):
+        read_hdf5(path)
+    with pytest.raises(ErtiError, match="irf must be numeric samples, got dtype bool"):
+        _measurement(irf=[True, False, True])
