@@ -266,3 +266,29 @@ def test_an_empty_path_is_refused(meas_file, tmp_path, monkeypatch, argv):
     line = _one_line(err)
     assert rc == 2 and "empty path" in line, err
     assert list(work.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "staircase", "-o", "out.h5/"],
+        ["reconstruct", "{m}", "-o", "r.json/", "--quiet"],
+        ["reconstruct", "{m}", "-o", "r.json", "--samples", "s.h5/", "--quiet"],
+        ["report", "{r}", "-o", "r.html/"],
+        ["export", "{r}", "-o", "room.ply/"],
+        ["convert", "{m}", "--to", "erti", "-o", "m2.h5/"],
+        ["live", "--replay", "{m}", "-o", "l.json/"],
+    ],
+)
+def test_an_output_file_written_as_a_folder_is_refused(meas_file, tmp_path, monkeypatch, argv):
+    """Path() drops a trailing slash, so '-o out.h5/' (a folder to the shell, to cp and to
+    the user) was written as the file out.h5."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    result = tmp_path / "r.json"
+    result.write_text("{}")
+    rc, _, err = _run([a.format(m=meas_file, r=result) for a in argv])
+    line = _one_line(err)
+    assert rc == 2 and "ends with '/', a folder" in line, err
+    assert list(work.iterdir()) == []

@@ -83,9 +83,15 @@ def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: Iterable
     Raises
     ------
     ErtiError
-        An output is a directory, read-only, not a regular file, in a missing or
-        unwritable folder, one of the inputs, or the same file as another output.
+        An output is a directory (or written as one, ``out.h5/``), read-only, not a
+        regular file, in a missing or unwritable folder, one of the inputs, or the same
+        file as another output.
     """
+    for opt, p in outputs.items():
+        # Path() drops a trailing slash: 'out.h5/' (a folder, to the shell and to cp)
+        # would silently become the file 'out.h5'
+        if isinstance(p, str) and p.endswith(("/", os.sep)):
+            raise ErtiError(f"{opt} {p}: ends with '/', a folder; give an output file name")
     given = [(opt, Path(p)) for opt, p in outputs.items() if p is not None]
     sources = list(_input_files(inputs))
     for opt, path in given:

@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     from erti.live.settings import LiveSettings
 
     output = Path(args.output)
-    check_outputs({"-o": output}, inputs=[args.replay, args.config])
+    check_outputs({"-o": args.output}, inputs=[args.replay, args.config])
     if args.spots is not None and args.spots < 2:
         raise ErtiError(f"--spots must be at least 2, got {args.spots}")
     if args.adaptive and args.replay is None:

@@ -192,7 +192,7 @@ def _run(args: argparse.Namespace) -> int:
     stem = name.split(":", 1)[1] if is_dataset_name(name) else Path(name).stem
     output = Path(args.output) if args.output else Path(stem + ".erti.json")
     check_outputs(
-        {"-o": output, "--samples": args.samples, "--report": args.report},
+        {"-o": args.output or output, "--samples": args.samples, "--report": args.report},
         inputs=[args.input, args.config],
     )
 
