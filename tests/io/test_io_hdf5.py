@@ -209,3 +209,18 @@ def test_an_irf_that_is_not_numbers_is_refused(tmp_path, value):
         read_hdf5(path)
     with pytest.raises(ErtiError, match="irf must be numeric samples, got dtype bool"):
         _measurement(irf=[True, False, True])
+
+
+def test_a_tal_capture_is_named_as_such(tmp_path, capsys):
+    """erti's own tal export given to info/reconstruct said 'not an erti measurement file
+    (format attribute None, ...)'; it now says what the file is and how to read it."""
+    from erti.cli import main
+    from erti.io.tal import write_tal
+
+    path = tmp_path / "m.hdf5"
+    write_tal(_measurement(), path)
+    assert main(["info", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert err.startswith(f"erti: error: {path}: a tal capture (HDF5_TAL), not an erti measurement")
+    assert f"erti convert {path} --to erti -o OUT.h5" in err

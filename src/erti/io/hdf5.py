@@ -224,6 +224,11 @@ def _read_truth(group, path: Path) -> Scene:
 def _check_format(f, path: Path) -> None:
     fmt = f.attrs.get("format")
     fmt = fmt.decode("utf-8", errors="replace") if isinstance(fmt, bytes) else fmt
+    if fmt is None and "H" in f:  # what erti convert --to tal writes (tal's HDF5_TAL)
+        raise ErtiError(
+            f"{path}: a tal capture (HDF5_TAL), not an erti measurement file; convert it "
+            f"first: erti convert {path} --to erti -o OUT.h5"
+        )
     if not isinstance(fmt, str) or fmt != FORMAT_NAME:
         raise ErtiError(
             f"{path}: not an erti measurement file (format attribute {short_repr(fmt)}, "
