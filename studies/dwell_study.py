@@ -30,7 +30,9 @@ missing) and measures, per scene and dwell:
 Run from the repo root: ``.venv/bin/python studies/dwell_study.py`` (96 reconstructions;
 about 10 minutes on 2 quiet cores). Writes the table into ``docs/dwell.md`` (between its
 ``<!-- dwell-table -->`` markers) and ``docs/figures/dwell_*.png``; the batch folder is
-``build/dwell`` (not committed).
+``build/dwell`` (not committed). ``--scenes staircase --set iterations=12000`` runs a
+variant (some scenes, changed settings) into its own batch folder and prints its table
+instead of writing docs/dwell.md.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ import statistics
 from pathlib import Path
 
 import numpy as np
+from _cli import parse_set  # studies/_cli.py
 from _markers import write_between  # studies/_markers.py
 
 from erti.batch import Manifest, run_batch
@@ -263,19 +266,44 @@ def main() -> None:
     parser.add_argument(
         "--smoke", action="store_true", help="quick check of the script: staircase only, 30 moves"
     )
+    parser.add_argument(
+        "--scenes",
+        type=lambda t: tuple(t.split(",")),
+        default=None,
+        help=f"comma-separated scenes (default all: {','.join(SCENES)})",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a setting changed from the defaults (repeatable); with --set or --scenes the "
+        "table is printed, not written into docs/dwell.md, and the batch folder is "
+        "OUT-variant",
+    )
     args = parser.parse_args()
-    scenes = ("staircase",) if args.smoke else SCENES
+    changes = parse_set(args.set)
+    unknown = sorted(set(args.scenes or ()) - set(SCENES))
+    if unknown:
+        raise SystemExit(
+            f"error: --scenes: unknown scene {unknown[0]!r} (known: {', '.join(SCENES)})"
+        )
+    variant = bool(changes) or args.scenes is not None
+    scenes = ("staircase",) if args.smoke else (args.scenes or SCENES)
     files = [str(args.data / f"{s}_{d}s.mat") for s in scenes for d in DWELLS_S]
     manifest = Manifest.from_mapping(
         {
             "inputs": files,
             "seeds": list(SEEDS),
-            "settings": {"iterations": 30} if args.smoke else {},
+            "settings": {"iterations": 30} if args.smoke else changes,
         },
         source="dwell study",
     )
     if args.smoke:
         args.out = args.out.with_name(args.out.name + "-smoke")
+    elif variant:
+        tag = "-".join(f"{k}{v}" for k, v in sorted(changes.items())) or "default"
+        args.out = args.out.with_name(f"{args.out.name}-{tag}-{'_'.join(scenes)}")
     if not args.analyse_only:
         # seeds 0-1 of every file first, then 2-3: a batch stopped half way still covers
         # every scene and dwell (run_batch resumes what the first pass did)
@@ -292,7 +320,7 @@ def main() -> None:
     table = analyse(args.out, truth, scenes)
     lines = markdown(table)
     print("\n".join(lines))
-    if args.smoke:
+    if args.smoke or variant:
         return
     figs = figures(table, REPO_ROOT / "docs" / "figures")
     lines += [""] + [f"![{n}](figures/{n})" for n in figs]
