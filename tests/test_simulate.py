@@ -217,3 +217,24 @@ def test_acquisition_validates_on_construction():
     with pytest.raises(ErtiError, match="acquisition.irf_fwhm_s"):
         Acquisition(irf_fwhm_s=0.0)
     assert Acquisition.from_dict(Acquisition().to_dict()) == Acquisition()
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["room\nsecond line", "tab\there", "bell\x07", "x" * 257],
+    ids=["newline", "tab", "bel", "long"],
+)
+def test_a_scene_name_is_one_printable_line(tmp_path, name):
+    """The name becomes the simulated measurement's source, the prefix of later messages:
+    'room\\nsecond line' made 'erti reconstruct' print a two-line error."""
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({"name": name, "acquisition": {"num_spots": 2, "num_bins": 8}}))
+    with pytest.raises(ErtiError, match="scene.name must be one line of at most 256 printable"):
+        load_scene_file(path)
+
+
+def test_a_file_stem_as_the_default_name_is_made_one_line(tmp_path):
+    path = tmp_path / "two\nlines.yaml"
+    path.write_text("acquisition: {num_spots: 2, num_bins: 8}\n")
+    scene, _ = load_scene_file(path)
+    assert scene.name == "two?lines"

@@ -15,7 +15,16 @@ from typing import Any
 from erti.errors import ErtiError
 from erti.limits import short_repr
 
-__all__ = ["MAX_ALBEDO", "MAX_ELEMENTS", "MAX_EXTENT_M", "Ceiling", "Cylinder", "Scene", "Wall"]
+__all__ = [
+    "MAX_ALBEDO",
+    "MAX_ELEMENTS",
+    "MAX_EXTENT_M",
+    "MAX_NAME_LENGTH",
+    "Ceiling",
+    "Cylinder",
+    "Scene",
+    "Wall",
+]
 
 #: Largest coordinate, length or height (m) of a scene: a hidden room seen through a
 #: 50 ns window lies within 7.5 m; 100 m leaves room for any simulation.
@@ -26,6 +35,9 @@ MAX_ALBEDO = 100.0
 
 #: Most walls or cylinders a scene may hold.
 MAX_ELEMENTS = 10_000
+
+#: Longest scene name (characters; a file name's stem, the default name, fits).
+MAX_NAME_LENGTH = 256
 
 
 def _number(value: Any, key: str, source: str) -> float:
@@ -289,6 +301,12 @@ class Scene:
         name = d.get("name", "")
         if not isinstance(name, str):
             raise ErtiError(f"{source}: scene.name must be a string")
+        # the name becomes the simulated measurement's source, the prefix of its messages
+        if len(name) > MAX_NAME_LENGTH or not name.isprintable():
+            raise ErtiError(
+                f"{source}: scene.name must be one line of at most {MAX_NAME_LENGTH} printable "
+                f"characters, got {short_repr(name)}"
+            )
         scene = cls(walls=tuple(walls), cylinders=tuple(cylinders), ceiling=ceiling, name=name)
         scene.validate(source)
         return scene

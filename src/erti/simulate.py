@@ -46,7 +46,7 @@ from erti.irf import gaussian_irf
 from erti.limits import check_memory, short_repr
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 from erti.render import DEFAULT_PATCH_SIZE_M, RelayLobe, render_spot_histograms
-from erti.scene import Scene
+from erti.scene import MAX_NAME_LENGTH, Scene
 
 __all__ = [
     "Acquisition",
@@ -288,7 +288,9 @@ def _parse_scene_dict(d: Any, source: str, default_name: str) -> tuple[Scene, Ac
     if not isinstance(description, str):
         raise ErtiError(f"{source}: description must be a string")
     scene_part = {k: v for k, v in d.items() if k not in ("acquisition", "description")}
-    scene_part.setdefault("name", default_name)
+    # the file's stem when no name is given, made one printable line like a given name
+    stem = "".join(c if c.isprintable() else "?" for c in default_name)
+    scene_part.setdefault("name", stem[:MAX_NAME_LENGTH])
     scene = Scene.from_dict(scene_part, source)
     acquisition = Acquisition.from_dict(d.get("acquisition"), source)
     return scene, acquisition
