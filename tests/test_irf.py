@@ -15,7 +15,13 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 from erti.errors import ErtiError
-from erti.irf import fwhm_from_sigma, gaussian_irf, rebin_irf, sigma_from_fwhm
+from erti.irf import (
+    fwhm_from_sigma,
+    gaussian_irf,
+    gaussian_irf_with_tail,
+    rebin_irf,
+    sigma_from_fwhm,
+)
 
 CASES = [  # (fwhm_s, bin_width_s)
     (1.0e-10, 16e-12),
@@ -189,3 +195,83 @@ def test_gaussian_irf_exact_moments():
     assert irf.size % 2 == 1 and irf.sum() == pytest.approx(1.0)
     assert np.argmax(irf) == irf.size // 2
     np.testing.assert_allclose(irf, irf[::-1])
+
+
+# --- the Gaussian with an exponential tail, eq. (I.2) -------------------------------------
+
+TAIL_CASES = [  # (fwhm_s, bin_width_s, tail_fraction, tail_s)
+    (1.0e-10, 16e-12, 0.1, 150e-12),
+    (1.0e-10, 16e-12, 0.2, 300e-12),
+    (1.25e-10, 64e-12, 0.5, 40e-12),
+    (1.0e-10, 16e-12, 1.0, 1e-9),
+]
+
+
+def _emg_pdf(t: float, sigma: float, tau: float) -> float:
+    """Density of N(0, sigma^2) + Exp(mean tau), written out (not scipy's exponnorm):
+    (1/tau) exp(sigma^2 / (2 tau^2) - t / tau) Phi(t / sigma - sigma / tau)."""
+    x = t / sigma - sigma / tau
+    log_phi = math.log(0.5 * math.erfc(-x / math.sqrt(2.0)) + 1e-300)
+    return math.exp(sigma**2 / (2 * tau**2) - t / tau + log_phi) / tau
+
+
+@pytest.mark.parametrize(("fwhm_s", "bin_width_s", "f", "tau"), TAIL_CASES)
+def test_tailed_irf_bins_match_quadrature_of_the_mixture(fwhm_s, bin_width_s, f, tau):
+    irf = gaussian_irf_with_tail(fwhm_s, bin_width_s, f, tau)
+    m = irf.size // 2
+    sigma = fwhm_s / (2 * math.sqrt(2 * math.log(2)))
+
+    def gauss(t: float) -> float:
+        return math.exp(-0.5 * (t / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
+
+    # bins from before the peak to well into the tail
+    for j in sorted({-3, -1, 0, 1, 2, 5, 10, 25, 60} & set(range(-m, m + 1))):
+        a, b = (j - 0.5) * bin_width_s, (j + 0.5) * bin_width_s
+        mass = (1 - f) * quad(gauss, a, b, epsabs=0, epsrel=1e-11)[0]
+        mass += f * quad(lambda t: _emg_pdf(t, sigma, tau), a, b, epsabs=0, epsrel=1e-11)[0]
+        # the renormalisation after truncation changes the sum by < exp(-10) of the tail
+        assert irf[m + j] == pytest.approx(mass, rel=1e-4 * f + 1e-9, abs=1e-14)
+
+
+@pytest.mark.parametrize(("fwhm_s", "bin_width_s", "f", "tau"), TAIL_CASES)
+def test_tailed_irf_moments(fwhm_s, bin_width_s, f, tau):
+    # mixture of N(0, s^2) and N(0, s^2) + Exp(tau): mean f tau, variance
+    # s^2 + f (2 - f) tau^2; bin integration adds dt^2 / 12 (Sheppard)
+    irf = gaussian_irf_with_tail(fwhm_s, bin_width_s, f, tau)
+    assert irf.size % 2 == 1 and irf.min() >= 0 and irf.sum() == pytest.approx(1.0, abs=1e-12)
+    t = (np.arange(irf.size) - irf.size // 2) * bin_width_s
+    mean = float(np.sum(irf * t))
+    var = float(np.sum(irf * (t - mean) ** 2))
+    sigma = sigma_from_fwhm(fwhm_s)
+    # truncation at 10 tau removes ~11 exp(-10) tau of the tail's mean (5e-4 relative)
+    assert mean == pytest.approx(f * tau, rel=1e-3)
+    assert var == pytest.approx(sigma**2 + f * (2 - f) * tau**2 + bin_width_s**2 / 12, rel=5e-3)
+
+
+def test_tailed_irf_without_tail_is_the_gaussian():
+    g = gaussian_irf(1e-10, 16e-12)
+    h = gaussian_irf_with_tail(1e-10, 16e-12, 0.0, 200e-12)
+    m, k = h.size // 2, g.size // 2
+    # gaussian_irf renormalises after cutting its 6e-5 of mass beyond 4 sigma
+    np.testing.assert_allclose(h[m - k : m + k + 1], g, rtol=1e-4)
+    # beyond gaussian_irf's support (k + 1/2 bins) lies the Gaussian's mass erfc(x / sqrt 2)
+    x = (k + 0.5) * 16e-12 / sigma_from_fwhm(1e-10)
+    outside = h[: m - k].sum() + h[m + k + 1 :].sum()
+    assert outside == pytest.approx(math.erfc(x / math.sqrt(2)), rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        ((1e-10, 16e-12, -0.1, 1e-10), r"tail_fraction must be in \[0, 1\]"),
+        ((1e-10, 16e-12, 1.5, 1e-10), r"tail_fraction must be in \[0, 1\]"),
+        ((1e-10, 16e-12, float("nan"), 1e-10), r"tail_fraction must be in \[0, 1\]"),
+        ((1e-10, 16e-12, "x", 1e-10), "tail_fraction must be a number"),
+        ((1e-10, 16e-12, 0.1, 0.0), "tail_s must be a positive number"),
+        ((1e-10, 16e-12, 0.1, 2e-9), "tail_s must be at most 1e-09 s"),
+        ((0.0, 16e-12, 0.1, 1e-10), "fwhm_s must be a positive number"),
+    ],
+)
+def test_tailed_irf_refuses_impossible_parameters(args, match):
+    with pytest.raises(ErtiError, match=match):
+        gaussian_irf_with_tail(*args)

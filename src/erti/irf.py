@@ -14,6 +14,20 @@ renormalised to sum 1 after truncation at ``m = ceil(truncate_sigmas * sigma / d
 (at least 1), where ``Phi`` is the standard normal CDF and
 ``sigma = FWHM / (2 sqrt(2 ln 2))``. Being bin-integrated, (I.1) is exact for any
 sigma, however much narrower than a bin; its variance is ``sigma^2 + dt^2 / 12``.
+
+Gaussian with an exponential tail (a detector's diffusion shoulder; docs/model.md,
+"IRF tail", docs/simulator.md): a share ``f`` of the photons is delayed by an
+exponential time of mean ``tau`` after the Gaussian, i.e. the mixture of the Gaussian
+and the exponentially modified Gaussian ``N(0, sigma^2) + Exp(tau)``, integrated over
+the bins like (I.1),
+
+    irf[j] = (1 - f) [Phi]_j + f [F_EMG]_j,                                       (I.2)
+    F_EMG(t) = Phi(t / sigma) - exp(sigma^2 / (2 tau^2) - t / tau) Phi(t / sigma - sigma / tau)
+
+(``[F]_j = F((j + 1/2) dt) - F((j - 1/2) dt)``; ``F_EMG`` is
+``scipy.stats.exponnorm(tau / sigma, scale=sigma).cdf``), truncated at
+``m = ceil((4 sigma + 10 tau) / dt)`` and renormalised. Its mean is ``f tau`` and its
+variance ``sigma^2 + f (2 - f) tau^2`` (before binning).
 """
 
 from __future__ import annotations
@@ -24,7 +38,14 @@ import numpy as np
 
 from erti.errors import ErtiError
 
-__all__ = ["FWHM_PER_SIGMA", "fwhm_from_sigma", "gaussian_irf", "rebin_irf", "sigma_from_fwhm"]
+__all__ = [
+    "FWHM_PER_SIGMA",
+    "fwhm_from_sigma",
+    "gaussian_irf",
+    "gaussian_irf_with_tail",
+    "rebin_irf",
+    "sigma_from_fwhm",
+]
 
 #: Full width at half maximum of a Gaussian over its standard deviation, 2 sqrt(2 ln 2).
 FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
@@ -84,6 +105,65 @@ def gaussian_irf(fwhm_s: float, bin_width_s: float, *, truncate_sigmas: float = 
     # eq. (I.1): bin edges at (j -+ 1/2) bins, j = -m .. m
     edges = np.arange(-m - 0.5, m + 1.0, 1.0)
     samples = np.diff(ndtr(edges / sigma_bins))
+    return samples / samples.sum()
+
+
+#: Longest exponential tail accepted (s): 10 tail lengths of 1 ns already span 10 ns.
+MAX_TAIL_S = 1e-9
+
+
+def gaussian_irf_with_tail(
+    fwhm_s: float, bin_width_s: float, tail_fraction: float, tail_s: float
+) -> np.ndarray:
+    """A Gaussian response with an exponential tail, integrated over bins, eq. (I.2).
+
+    Parameters
+    ----------
+    fwhm_s : float
+        Full width at half maximum of the Gaussian core (s), > 0.
+    bin_width_s : float
+        Histogram bin width (s), > 0.
+    tail_fraction : float
+        Share ``f`` of the photons in the tail, in [0, 1]; 0 gives :func:`gaussian_irf`'s
+        Gaussian on the longer support.
+    tail_s : float
+        Mean delay ``tau`` of a tail photon after the Gaussian (s), in (0, 1e-9].
+
+    Returns
+    -------
+    ndarray of shape (2 m + 1,)
+        ``m = max(1, ceil((4 sigma + 10 tau) / bin_width_s))``; non-negative, time zero at
+        the centre sample ``m``, summing to 1. Its mean is ``f tau`` (the tail delays the
+        light on average) up to the truncation, ``exp(-10)`` of the tail.
+
+    Raises
+    ------
+    ErtiError
+        A width, bin width or tail length that is not a positive finite number, a tail
+        longer than 1 ns, or a fraction outside [0, 1].
+    """
+    from scipy.special import ndtr
+    from scipy.stats import exponnorm
+
+    fwhm_s = _positive_seconds(fwhm_s, "irf fwhm_s")
+    bin_width_s = _positive_seconds(bin_width_s, "irf bin_width_s")
+    tail_s = _positive_seconds(tail_s, "irf tail_s")
+    if tail_s > MAX_TAIL_S:
+        raise ErtiError(f"irf tail_s must be at most {MAX_TAIL_S:g} s, got {tail_s:g}")
+    try:
+        f = float(tail_fraction)
+    except (TypeError, ValueError):
+        raise ErtiError(
+            f"irf tail_fraction must be a number in [0, 1], got {tail_fraction!r}"
+        ) from None
+    if not 0.0 <= f <= 1.0:
+        raise ErtiError(f"irf tail_fraction must be in [0, 1], got {f}")
+    sigma = sigma_from_fwhm(fwhm_s)
+    m = max(1, math.ceil((4.0 * sigma + 10.0 * tail_s) / bin_width_s))
+    edges_s = (np.arange(-m - 0.5, m + 1.0, 1.0)) * bin_width_s  # eq. (I.2)'s bin edges
+    core = np.diff(ndtr(edges_s / sigma))
+    tail = np.diff(exponnorm.cdf(edges_s, tail_s / sigma, scale=sigma))
+    samples = np.clip((1.0 - f) * core + f * tail, 0.0, None)
     return samples / samples.sum()
 
 
