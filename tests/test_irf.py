@@ -20,6 +20,7 @@ from erti.irf import (
     gaussian_irf,
     gaussian_irf_with_tail,
     rebin_irf,
+    response_cdf,
     sigma_from_fwhm,
 )
 
@@ -275,3 +276,26 @@ def test_tailed_irf_without_tail_is_the_gaussian():
 def test_tailed_irf_refuses_impossible_parameters(args, match):
     with pytest.raises(ErtiError, match=match):
         gaussian_irf_with_tail(*args)
+
+
+def test_response_cdf_of_a_return_between_bin_centres():
+    # a return 7 ps after time zero: bin masses of the shifted mixture by quadrature
+    fwhm, f, tau, dt, shift = 1e-10, 0.3, 200e-12, 16e-12, 7e-12
+    sigma = sigma_from_fwhm(fwhm)
+    edges = (np.arange(-5, 30) - 0.5) * dt
+    masses = np.diff(response_cdf(edges - shift, fwhm, f, tau))
+
+    def gauss(t: float) -> float:
+        return math.exp(-0.5 * (t / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
+
+    for i in (0, 4, 5, 6, 10, 33):
+        a, b = edges[i] - shift, edges[i + 1] - shift
+        want = (1 - f) * quad(gauss, a, b, epsabs=0, epsrel=1e-11)[0]
+        want += f * quad(lambda t: _emg_pdf(t, sigma, tau), a, b, epsabs=0, epsrel=1e-11)[0]
+        assert masses[i] == pytest.approx(want, rel=1e-8, abs=1e-15)
+    # without a tail it is the Gaussian's CDF
+    np.testing.assert_allclose(
+        response_cdf(edges, fwhm), [0.5 * math.erfc(-e / sigma / math.sqrt(2)) for e in edges]
+    )
+    with pytest.raises(ErtiError, match="tail_fraction must be in"):
+        response_cdf(edges, fwhm, 2.0, tau)

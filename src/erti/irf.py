@@ -44,6 +44,7 @@ __all__ = [
     "gaussian_irf",
     "gaussian_irf_with_tail",
     "rebin_irf",
+    "response_cdf",
     "sigma_from_fwhm",
 ]
 
@@ -142,11 +143,20 @@ def gaussian_irf_with_tail(
         A width, bin width or tail length that is not a positive finite number, a tail
         longer than 1 ns, or a fraction outside [0, 1].
     """
-    from scipy.special import ndtr
-    from scipy.stats import exponnorm
-
-    fwhm_s = _positive_seconds(fwhm_s, "irf fwhm_s")
+    fwhm_s, f, tail_s = _tail_parameters(fwhm_s, tail_fraction, tail_s)
     bin_width_s = _positive_seconds(bin_width_s, "irf bin_width_s")
+    sigma = sigma_from_fwhm(fwhm_s)
+    m = max(1, math.ceil((4.0 * sigma + 10.0 * tail_s) / bin_width_s))
+    edges_s = (np.arange(-m - 0.5, m + 1.0, 1.0)) * bin_width_s  # eq. (I.2)'s bin edges
+    samples = np.clip(np.diff(_tailed_cdf(edges_s, sigma, f, tail_s)), 0.0, None)
+    return samples / samples.sum()
+
+
+def _tail_parameters(
+    fwhm_s: float, tail_fraction: float, tail_s: float
+) -> tuple[float, float, float]:
+    """Checked ``(fwhm_s, tail_fraction, tail_s)`` of eq. (I.2), as floats."""
+    fwhm_s = _positive_seconds(fwhm_s, "irf fwhm_s")
     tail_s = _positive_seconds(tail_s, "irf tail_s")
     if tail_s > MAX_TAIL_S:
         raise ErtiError(f"irf tail_s must be at most {MAX_TAIL_S:g} s, got {tail_s:g}")
@@ -158,13 +168,33 @@ def gaussian_irf_with_tail(
         ) from None
     if not 0.0 <= f <= 1.0:
         raise ErtiError(f"irf tail_fraction must be in [0, 1], got {f}")
-    sigma = sigma_from_fwhm(fwhm_s)
-    m = max(1, math.ceil((4.0 * sigma + 10.0 * tail_s) / bin_width_s))
-    edges_s = (np.arange(-m - 0.5, m + 1.0, 1.0)) * bin_width_s  # eq. (I.2)'s bin edges
-    core = np.diff(ndtr(edges_s / sigma))
-    tail = np.diff(exponnorm.cdf(edges_s, tail_s / sigma, scale=sigma))
-    samples = np.clip((1.0 - f) * core + f * tail, 0.0, None)
-    return samples / samples.sum()
+    return fwhm_s, f, tail_s
+
+
+def _tailed_cdf(t_s: np.ndarray, sigma_s: float, fraction: float, tail_s: float) -> np.ndarray:
+    """CDF of eq. (I.2)'s response at times ``t_s`` (s): ``(1 - f) Phi + f F_EMG``."""
+    from scipy.special import ndtr
+    from scipy.stats import exponnorm
+
+    core = ndtr(np.asarray(t_s, dtype=float) / sigma_s)
+    if fraction == 0:
+        return core
+    return (1.0 - fraction) * core + fraction * exponnorm.cdf(t_s, tail_s / sigma_s, scale=sigma_s)
+
+
+def response_cdf(
+    t_s: np.ndarray, fwhm_s: float, tail_fraction: float = 0.0, tail_s: float = 1.5e-10
+) -> np.ndarray:
+    """Cumulative distribution of the response at times ``t_s`` (s, any shape).
+
+    The Gaussian of FWHM ``fwhm_s`` (eq. I.1) or, with ``tail_fraction > 0``, the
+    Gaussian with the exponential tail of eq. (I.2). Differences of it over bin edges
+    give the bins' probability masses, for a return at any time, not only at a bin's
+    centre (the simulator's visible-side return uses it). Parameters are validated as
+    by :func:`gaussian_irf_with_tail`.
+    """
+    fwhm_s, f, tail_s = _tail_parameters(fwhm_s, tail_fraction, tail_s)
+    return _tailed_cdf(t_s, sigma_from_fwhm(fwhm_s), f, tail_s)
 
 
 def rebin_irf(irf: np.ndarray, factor: int) -> np.ndarray:
