@@ -3,19 +3,21 @@
 Single-photon detectors' responses often have a diffusion tail after their Gaussian core.
 erti's default response is a 100 ps FWHM Gaussian (docs/model.md, M9). This study gives
 each file a measured-style response (``Measurement.irf``, at the files' 16 ps bins, time
-zero at the centre sample)
+zero at the centre sample): :func:`erti.irf.gaussian_irf_with_tail`, eq. (I.2),
 
-    irf = (1 - f) G + f (G * e),   e(t) = exp(-t / tau) / norm for t >= 0, else 0
+    irf = (1 - f) G + f (G * Exp(tau)),
 
-with ``G`` the 100 ps Gaussian, for each ``(f, tau)`` of ``--variants``, reconstructs at
-the default settings and prints chi^2/dof, the ceiling, and on the staircase the
+the 100 ps Gaussian ``G`` with a share ``f`` of its photons delayed by an exponential
+time of mean ``tau`` (bin-integrated exactly), for each ``(f, tau)`` of ``--variants``,
+reconstructs at the default settings and prints chi^2/dof, the ceiling, and on the staircase the
 nearest-surface score and the step heights (the measures of docs/results.md). ``f = 0``
 is the Gaussian alone built the same way, the reference.
 
     .venv/bin/python studies/irf_tail.py [FILES] [--variants 0:0,0.1:150,0.2:150,0.1:300]
         [--seeds 0]
 
-(about 2 minutes for the nine default files and variants on 2 cores.)
+(36 reconstructions for the nine default files and four variants: about 5 minutes on 2
+quiet cores.)
 """
 
 from __future__ import annotations
@@ -25,12 +27,10 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from erti.inference.run import reconstruct
 from erti.inference.settings import preset_settings
 from erti.io.read import read_measurement
-from erti.irf import gaussian_irf
+from erti.irf import gaussian_irf_with_tail
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("ERTI_DATA", REPO_ROOT.parent / "shared" / "data" / "erti2020"))
@@ -38,26 +38,6 @@ FILES = (
     *(f"{s}_30s" for s in ("empty_room", "big_empty_room", "board", "mannequin", "mannequins")),
     *(f"staircase_{d}s" for d in (10, 20, 30, 60)),
 )
-
-
-def tail_irf(
-    fwhm_s: float, fraction: float, tau_s: float, bin_width_s: float, span_s: float = 1.6e-9
-) -> np.ndarray:
-    """``(1 - fraction) G + fraction (G * e)`` on ``[-span_s, span_s]`` (odd, sums to 1)."""
-    m = int(round(span_s / bin_width_s))
-    t = (np.arange(2 * m + 1) - m) * bin_width_s
-    g = gaussian_irf(fwhm_s, bin_width_s)
-    half = (g.size - 1) // 2
-    core = np.zeros(2 * m + 1)
-    core[m - half : m + half + 1] = g
-    if fraction == 0:
-        return core
-    e = np.where(t >= 0, np.exp(-np.clip(t, 0, None) / tau_s), 0.0)
-    e /= e.sum()
-    # 'same' keeps index m at time zero: e's first sample (t = 0) sits at index m
-    shoulder = np.convolve(core, e, mode="same")
-    out = (1 - fraction) * core + fraction * shoulder
-    return out / out.sum()
 
 
 def main(argv=None) -> None:
@@ -75,7 +55,9 @@ def main(argv=None) -> None:
     for stem in args.files or FILES:
         meas = read_measurement(DATA / f"{stem}.mat")
         for fraction, tau_ps in variants:
-            irf = tail_irf(1e-10, fraction, tau_ps * 1e-12, meas.bin_width_s)
+            # f = 0: the Gaussian alone on the same kind of support (the tail length unused)
+            tau_s = tau_ps * 1e-12 if fraction > 0 else 150e-12
+            irf = gaussian_irf_with_tail(1e-10, meas.bin_width_s, fraction, tau_s)
             for seed in seeds:
                 res = reconstruct(meas.replace(irf=irf), preset_settings("default"), seed=seed)
                 extra = ""
