@@ -292,3 +292,20 @@ def test_an_output_file_written_as_a_folder_is_refused(meas_file, tmp_path, monk
     line = _one_line(err)
     assert rc == 2 and "ends with '/', a folder" in line, err
     assert list(work.iterdir()) == []
+
+
+def test_a_line_break_in_a_message_is_written_as_backslash_n(tmp_path, meas_file):
+    """A file name (or a name stored in a file) with a line break made a two-line error."""
+    rc, _, err = _run(["info", str(tmp_path / "no\nsuch.mat")])
+    assert rc == 2 and "no\\nsuch.mat: no such file" in _one_line(err)
+    rc, _, err = _run(["info", str(meas_file), "x\r\ny"])
+    assert rc == 2 and "unrecognized arguments: x\\r\\ny" in _one_line(err)
+    import h5py
+
+    with h5py.File(meas_file, "a") as f:  # the stored source prefixes later messages
+        f["provenance"].attrs["source"] = "first\nsecond"
+        counts = f["counts"][()]
+        del f["counts"]
+        f["counts"] = counts[:, :1]  # 1 bin: too few to rebin
+    rc, _, err = _run(["reconstruct", str(meas_file), "-o", str(tmp_path / "r.json"), "--quiet"])
+    assert rc == 2 and "first\\nsecond: " in _one_line(err)

@@ -3,7 +3,8 @@
 Each subcommand lives in its own module with a ``register(subparsers)`` function that
 adds its parser and sets ``handler``: a function taking the parsed arguments and
 returning an exit status. User errors (:class:`erti.ErtiError`) and command-line
-mistakes become one line on stderr and exit status 2, never a traceback. A closed
+mistakes become one line on stderr (a line break in a message, from a file name say, is
+written as ``\\n``) and exit status 2, never a traceback. A closed
 standard output (``erti info FILE | head -1``) ends the command quietly with status 141,
 like any tool killed by SIGPIPE.
 """
@@ -34,12 +35,19 @@ from . import (
 _COMMANDS = (info, simulate, reconstruct, plot, report, export, demo, live, batch, convert, data)
 
 
+def one_line(text: str) -> str:
+    """``text`` on one line: line breaks (a file name or a stored name may hold them)
+    written as ``\\n``, ``\\r``, so that an error is always one line."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (``erti: error: ...``)."""
 
     def error(self, message: str):
         where = "" if self.prog == "erti" else f"{self.prog}: "
-        print(f"erti: error: {where}{message} (see {self.prog} --help)", file=sys.stderr)
+        text = one_line(f"{where}{message}")
+        print(f"erti: error: {text} (see {self.prog} --help)", file=sys.stderr)
         self.exit(2)
 
 
@@ -87,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         _silence_stdout()
         return 141
     except ErtiError as exc:
-        print(f"erti: error: {exc}", file=sys.stderr)
+        print(f"erti: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("erti: interrupted", file=sys.stderr)
