@@ -149,3 +149,24 @@ def test_demo_output_dir_that_is_a_file(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "not a folder" in err and err.count("\n") == 1
     assert target.read_text() == "x"
+
+
+SMALL_SCENE = (
+    "walls: [{p0: [-1, 0.5], p1: [1, 0.5], height_m: 1}]\n"
+    "acquisition: {num_spots: 3, num_bins: 200, dwell_s: 1}\n"
+)
+
+
+@pytest.mark.parametrize("name", ["../escaped", "sub/room", ".."])
+def test_demo_scene_name_that_is_a_path_is_refused(tmp_path, capsys, name):
+    """The demo names its files after the scene: a scene file naming itself '../escaped'
+    wrote escaped.h5 and escaped.erti.json outside the output folder."""
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(f"name: {json.dumps(name)}\n" + SMALL_SCENE)
+    out = tmp_path / "a" / "out"
+    argv = ["demo", "--scene", str(scene), "--output-dir", str(out), "--quiet"]
+    assert main([*argv, "--iterations", "5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("erti: error: demo: the scene name") and err.count("\n") == 1, err
+    assert "not a plain file name" in err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["scene.yaml"]

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -95,6 +96,11 @@ def run(args: argparse.Namespace) -> int:
         raise ErtiError(f"{out}: exists and is not a folder")
     scene, acquisition = load_scene(args.scene)
     name = scene.name or Path(args.scene).stem
+    if name in (".", "..") or "/" in name or os.sep in name:  # '../x' would escape out
+        raise ErtiError(
+            f"demo: the scene name {name!r} is not a plain file name (the demo names its "
+            "files after it); give the scene another name"
+        )
     settings = ReconstructionSettings()
     if args.iterations is not None:
         settings = dataclasses.replace(settings, iterations=args.iterations)
