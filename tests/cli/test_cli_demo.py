@@ -170,3 +170,25 @@ def test_demo_scene_name_that_is_a_path_is_refused(tmp_path, capsys, name):
     assert err.startswith("erti: error: demo: the scene name") and err.count("\n") == 1, err
     assert "not a plain file name" in err
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["scene.yaml"]
+
+
+@pytest.mark.parametrize("blocked", ["report.html", "room.glb", "figures", "figures/fit.png"])
+def test_demo_outputs_are_checked_before_the_work(tmp_path, capsys, blocked):
+    """An unusable output (here a folder where report.html, or a file where figures/,
+    belongs) was found only after the simulation and the reconstruction, leaving the
+    measurement and the result written; now nothing is written."""
+    scene = tmp_path / "room.yaml"
+    scene.write_text(SMALL_SCENE)
+    out = tmp_path / "out"
+    (out / blocked).parent.mkdir(parents=True, exist_ok=True)
+    if blocked == "figures":
+        (out / blocked).write_text("not a folder")
+    else:
+        (out / blocked).mkdir()
+    before = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
+    argv = ["demo", "--scene", str(scene), "--output-dir", str(out), "--quiet"]
+    assert main([*argv, "--iterations", "5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("erti: error: ") and err.count("\n") == 1, err
+    assert blocked.split("/")[0] in err
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before

@@ -23,10 +23,13 @@ import sys
 import time
 from pathlib import Path
 
-from erti.cli._inputs import path_arg, seed_type
+from erti.cli._inputs import check_outputs, path_arg, seed_type
 from erti.errors import ErtiError
 
 __all__ = ["register", "run"]
+
+#: The figures the demo writes into figures/ (erti.plotting.standard_figures).
+FIGURE_STEMS = ("scene_3d", "plan_view", "fit", "measurement")
 
 #: A wedge's nearest facet nearer than this (m) is on a staircase step (the steps stand
 #: 1.08-1.25 m from the edge, the room's walls 1.6-3 m; src/erti/scenes/staircase.yaml).
@@ -105,6 +108,15 @@ def run(args: argparse.Namespace) -> int:
     if args.iterations is not None:
         settings = dataclasses.replace(settings, iterations=args.iterations)
         settings.validate("--iterations")
+    h5, result_path = out / f"{name}.h5", out / f"{name}.erti.json"
+    report, mesh, figure_dir = out / "report.html", out / "room.glb", out / "figures"
+    if out.is_dir():  # every output checked before the minutes of work, as elsewhere
+        if figure_dir.exists() and not figure_dir.is_dir():
+            raise ErtiError(f"{figure_dir}: exists and is not a folder")
+        figures = [figure_dir / f"{s}.png" for s in FIGURE_STEMS] if figure_dir.is_dir() else []
+        scene_file = [args.scene] if Path(args.scene).is_file() else []
+        for path in (h5, result_path, report, mesh, *figures):
+            check_outputs({"--output-dir": path}, inputs=scene_file)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -113,7 +125,6 @@ def run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     _say(talk, f"simulating the '{name}' scene ...")
-    h5 = out / f"{name}.h5"
     write_measurement(simulate(scene, acquisition, rng=args.seed), h5)
     meas = read_measurement(h5)  # what any later 'erti reconstruct' of the file sees
     t1 = time.perf_counter()
@@ -126,15 +137,12 @@ def run(args: argparse.Namespace) -> int:
         close()
     # the result names its input file, found next to it by 'erti plot' and 'erti report'
     result = dataclasses.replace(result, input=h5.name)
-    result_path = out / f"{name}.erti.json"
     result.save_json(result_path)
     t2 = time.perf_counter()
 
     _say(talk, "writing figures, report and mesh ...")
-    figures = plotting.write_figures(plotting.standard_figures(result, meas), out / "figures")
-    report = out / "report.html"
+    figures = plotting.write_figures(plotting.standard_figures(result, meas), figure_dir)
     write_report(result, meas, report)
-    mesh = out / "room.glb"
     export_result(result, mesh)
     t3 = time.perf_counter()
 
