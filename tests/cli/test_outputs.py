@@ -309,3 +309,19 @@ def test_a_line_break_in_a_message_is_written_as_backslash_n(tmp_path, meas_file
         f["counts"] = counts[:, :1]  # 1 bin: too few to rebin
     rc, _, err = _run(["reconstruct", str(meas_file), "-o", str(tmp_path / "r.json"), "--quiet"])
     assert rc == 2 and "first\\nsecond: " in _one_line(err)
+
+
+@pytest.mark.parametrize("blocked", ["scene_3d.png", "fit.png", "measurement.png"])
+def test_plot_checks_every_figure_before_writing_any(data_dir, tmp_path, blocked):
+    """plot's up-front check named every figure under one key, so only the last one
+    (measurement.png) was checked: a folder at fit.png was found after scene_3d.png and
+    plan_view.png had been written."""
+    out = tmp_path / "figs"
+    out.mkdir()
+    (out / blocked).mkdir()
+    ref = data_dir / "reference_out_staircase_30s.mat"
+    rc, _, err = _run(
+        ["plot", str(ref), "-o", str(out), "--measurement", str(data_dir / "staircase_30s.mat")]
+    )
+    assert rc == 2 and f"{blocked}: is a directory" in _one_line(err)
+    assert sorted(p.name for p in out.iterdir()) == [blocked]

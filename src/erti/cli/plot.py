@@ -53,7 +53,8 @@ def run(args) -> int:
         raise ErtiError(f"-o {out}: exists and is not a folder")
     formats = ("png", "svg") if args.svg else ("png",)
     if out.is_dir():
-        check_outputs({f"-o {out}:": out / f"{s}.{e}" for s in _STEMS for e in formats})
+        for path in (out / f"{s}.{e}" for s in _STEMS for e in formats):
+            check_outputs({"-o": path}, inputs=[args.result])  # each one, before any work
     result = load_result(args.result)
     measurement = load_measurement(result, args.result, args.measurement)
     figures = plotting.standard_figures(result, measurement)
