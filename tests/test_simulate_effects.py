@@ -460,3 +460,61 @@ def test_occluded_ceiling_recovered_and_not_invented(scene, fraction):
     amplitudes = np.array(r.model["nuisance"]["posterior_mean"]["occluded_ceiling"])
     assert np.median(amplitudes) == pytest.approx(fraction, abs=0.1)
     assert r.diagnostics["fit"]["chi2_per_dof"] < 1.03
+
+
+# --- the instrument response's exponential tail (erti.irf, eq. I.2) ----------------------
+def test_irf_tail_is_validated():
+    with pytest.raises(ErtiError, match=r"acquisition.irf_tail_fraction must be in \[0, 1\]"):
+        Acquisition(irf_tail_fraction=1.5)
+    with pytest.raises(ErtiError, match="acquisition.irf_tail_fraction must be a finite number"):
+        Acquisition.from_dict({"irf_tail_fraction": float("nan")}, "scene.yaml")
+    with pytest.raises(ErtiError, match=r"acquisition.irf_tail_s must be in \(0, 1e-09\] s"):
+        Acquisition(irf_tail_s=0.0)
+    with pytest.raises(ErtiError, match=r"acquisition.irf_tail_s must be in \(0, 1e-09\] s"):
+        Acquisition(irf_tail_s=2e-9)
+    with pytest.raises(ErtiError, match="irf_tail_fraction must be 0 without a Gaussian core"):
+        Acquisition(irf_fwhm_s=None, irf_tail_fraction=0.1)
+    # (4 sigma + 10 tau) / dt = (170 ps + 10 ns) / 16 ps -> 636 bins each side, 1273
+    # samples: more than the 1001 allowed with 100 bins
+    with pytest.raises(ErtiError, match=r"irf_tail_s must be short enough .*\(1273 samples\)"):
+        Acquisition(num_bins=100, irf_tail_fraction=0.1, irf_tail_s=1e-9)
+
+
+@pytest.mark.parametrize(("f", "tau"), [(0.2, 3e-10), (0.5, 1e-10)])
+def test_irf_tail_delays_the_light_by_f_tau(f, tau):
+    """The tail convolves every return with a response of mean ``f tau`` (eq. I.2's
+    first moment), so the hidden light's and the visible-side return's centroids move by
+    ``f tau``, and no light is made or lost."""
+    from erti.irf import gaussian_irf_with_tail
+    from erti.simulate import expected_counts
+
+    acq = Acquisition(
+        num_spots=6,
+        num_bins=2000,  # 4.8 m of range: the wall's light (to 3.1 m) and its tail inside
+        visible_counts_per_bin_per_s=0.0,
+        background_counts_per_bin_per_s=0.0,
+    )
+    tailed = dataclasses.replace(acq, irf_tail_fraction=f, irf_tail_s=tau)
+    t = acq.bin_width_s * np.arange(acq.num_bins)
+    scene = _one_wall()
+    wall = expected_counts(scene, acq, patch_size_m=0.05)
+    wall_tailed = expected_counts(scene, tailed, patch_size_m=0.05)
+    visible = {"visible_feature_counts_per_s": 1e3}
+    # the visible-side return alone: the same scene's counts with it, less those without
+    returns = (
+        (wall, wall_tailed),
+        (
+            expected_counts(scene, dataclasses.replace(acq, **visible), patch_size_m=0.05) - wall,
+            expected_counts(scene, dataclasses.replace(tailed, **visible), patch_size_m=0.05)
+            - wall_tailed,
+        ),
+    )
+    for base, moved in returns:
+        lit = base.sum(axis=1) > 0  # the first spot sees no hidden light
+        assert lit.sum() >= 3
+        for b, m in zip(base[lit], moved[lit], strict=True):
+            assert m.sum() == pytest.approx(b.sum(), rel=1e-9)
+            shift = (m @ t) / m.sum() - (b @ t) / b.sum()
+            assert shift == pytest.approx(f * tau, rel=2e-3)
+    meas = simulate(_one_wall(), tailed, rng=0)
+    np.testing.assert_array_equal(meas.irf, gaussian_irf_with_tail(1e-10, 1.6e-11, f, tau))

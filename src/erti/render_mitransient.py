@@ -63,11 +63,15 @@ import numpy as np
 from erti import __version__
 from erti.constants import SPEED_OF_LIGHT_M_PER_S
 from erti.errors import ErtiError
-from erti.irf import gaussian_irf
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 from erti.render import apply_irf
 from erti.scene import Scene
-from erti.simulate import Acquisition, instrument_effects, resolve_first_bin_s
+from erti.simulate import (
+    Acquisition,
+    acquisition_irf,
+    instrument_effects,
+    resolve_first_bin_s,
+)
 
 __all__ = [
     "INSTALL_HINT",
@@ -475,7 +479,7 @@ def expected_counts_mitransient(
             "light its paths carry (no extra ceiling light); set it to 0 or use the "
             "built-in renderer"
         )
-    irf = None if acq.irf_fwhm_s is None else gaussian_irf(acq.irf_fwhm_s, acq.bin_width_s)
+    irf = acquisition_irf(acq)
     angles = default_spot_angles_rad(acq.num_spots, acq.spot_span_rad)
     hidden = render_spot_histograms_mitransient(
         scene,
@@ -539,7 +543,7 @@ def simulate_mitransient(
         spot_angles_rad=default_spot_angles_rad(acq.num_spots, acq.spot_span_rad),
         dwell_s=acq.dwell_s,
         first_bin_s=resolve_first_bin_s(scene, acq),
-        irf=None if acq.irf_fwhm_s is None else gaussian_irf(acq.irf_fwhm_s, acq.bin_width_s),
+        irf=acquisition_irf(acq),
         truth=scene,
         provenance=Provenance(
             source=scene.name or "simulated",

@@ -42,7 +42,13 @@ from erti.constants import (
     SPEED_OF_LIGHT_M_PER_S,
 )
 from erti.errors import ErtiError
-from erti.irf import gaussian_irf
+from erti.irf import (
+    FWHM_PER_SIGMA,
+    MAX_TAIL_S,
+    gaussian_irf,
+    gaussian_irf_with_tail,
+    response_cdf,
+)
 from erti.limits import check_memory, short_repr
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
 from erti.render import DEFAULT_PATCH_SIZE_M, RelayLobe, render_spot_histograms
@@ -50,6 +56,7 @@ from erti.scene import MAX_NAME_LENGTH, Scene
 
 __all__ = [
     "Acquisition",
+    "acquisition_irf",
     "builtin_scenes",
     "expected_counts",
     "load_scene",
@@ -93,6 +100,12 @@ class Acquisition:
         Acquisition time per spot (s), > 0.
     irf_fwhm_s : float or None
         FWHM of the Gaussian instrument response (s), > 0; ``None``: no blur.
+    irf_tail_fraction : float
+        Share of the response's photons in an exponential diffusion tail after the
+        Gaussian (:func:`erti.irf.gaussian_irf_with_tail`, eq. I.2), in [0, 1]; 0: none.
+        Needs ``irf_fwhm_s``.
+    irf_tail_s : float
+        The tail's mean delay (s), in (0, 1e-9].
     gain : float
         Expected counts per unit transient (1/m^2) per second of dwell, >= 0.
     visible_counts_per_bin_per_s : float
@@ -144,6 +157,8 @@ class Acquisition:
     first_bin_s: float | None = None
     dwell_s: float = 30.0
     irf_fwhm_s: float | None = 1.0e-10
+    irf_tail_fraction: float = 0.0
+    irf_tail_s: float = 1.5e-10
     gain: float = CALIBRATED_GAIN
     visible_counts_per_bin_per_s: float = CALIBRATED_VISIBLE_COUNTS_PER_BIN_PER_S
     background_counts_per_bin_per_s: float = CALIBRATED_BACKGROUND_COUNTS_PER_BIN_PER_S
@@ -210,6 +225,23 @@ class Acquisition:
             raise bad("first_bin_s", f"within +-{MAX_WINDOW_S:g} s or null")
         if self.irf_fwhm_s is not None and not 0 < number("irf_fwhm_s") <= 1e-8:
             raise bad("irf_fwhm_s", "in (0, 1e-8] seconds or null")
+        if not 0 <= number("irf_tail_fraction") <= 1:
+            raise bad("irf_tail_fraction", "in [0, 1]")
+        if not 0 < number("irf_tail_s") <= MAX_TAIL_S:
+            raise bad("irf_tail_s", f"in (0, {MAX_TAIL_S:g}] s")
+        if self.irf_tail_fraction > 0:
+            if self.irf_fwhm_s is None:
+                raise bad("irf_tail_fraction", "0 without a Gaussian core (irf_fwhm_s: null)")
+            # the response's samples, bounded like a measurement's (erti.measurement)
+            half = math.ceil(
+                (4.0 * self.irf_fwhm_s / FWHM_PER_SIGMA + 10.0 * self.irf_tail_s) / self.bin_width_s
+            )
+            if 2 * half + 1 > max(2 * self.num_bins + 1, 1001):
+                raise bad(
+                    "irf_tail_s",
+                    f"short enough for the response ({2 * half + 1} samples) to fit "
+                    f"max(2 x num_bins + 1, 1001) samples",
+                )
         for key in (
             "gain",
             "visible_counts_per_bin_per_s",
@@ -452,9 +484,22 @@ def check_simulation_size(
         )
 
 
-def _irf(acquisition: Acquisition) -> np.ndarray | None:
+def acquisition_irf(acquisition: Acquisition) -> np.ndarray | None:
+    """The acquisition's instrument response at its bin width (None: no blur).
+
+    The Gaussian of ``irf_fwhm_s`` (:func:`erti.irf.gaussian_irf`), with the exponential
+    tail of ``irf_tail_fraction``, ``irf_tail_s`` when the fraction is above 0
+    (:func:`erti.irf.gaussian_irf_with_tail`). Odd length, time zero at the centre.
+    """
     if acquisition.irf_fwhm_s is None:
         return None
+    if acquisition.irf_tail_fraction > 0:
+        return gaussian_irf_with_tail(
+            acquisition.irf_fwhm_s,
+            acquisition.bin_width_s,
+            acquisition.irf_tail_fraction,
+            acquisition.irf_tail_s,
+        )
     return gaussian_irf(acquisition.irf_fwhm_s, acquisition.bin_width_s)
 
 
@@ -487,7 +532,7 @@ def expected_counts(
         acq.bin_width_s,
         acq.num_bins,
         patch_size_m=DEFAULT_PATCH_SIZE_M if patch_size_m is None else patch_size_m,
-        irf=_irf(acq),
+        irf=acquisition_irf(acq),
         relay_lobe=relay_lobe(acq),
         occluded_ceiling=acq.occluded_ceiling_fraction,
     )
@@ -542,7 +587,7 @@ def instrument_effects(
     first = resolve_first_bin_s(scene, acq)
     edges_m = 0.5 * SPEED_OF_LIGHT_M_PER_S * (first + acq.bin_width_s * np.arange(T + 1))
     centres_m = 0.5 * (edges_m[:-1] + edges_m[1:])
-    irf = _irf(acq)
+    irf = acquisition_irf(acq)
     if acq.late_light_counts_per_s > 0 and scene.ceiling is not None:
         z_c = scene.ceiling.height_m
         r_t = z_c + LATE_LIGHT_RAMP_M
@@ -559,7 +604,12 @@ def instrument_effects(
         centre = acq.visible_feature_range_m + 0.5 * SPEED_OF_LIGHT_M_PER_S * (
             acq.visible_delay_s * frac
         )
-        cdf = ndtr((edges_m[None, :] - centre[:, None]) / sigma_m)
+        if acq.irf_fwhm_s is not None and acq.irf_tail_fraction > 0:
+            # the same response as the hidden light's, tail included (eq. I.2)
+            delay_s = 2.0 * (edges_m[None, :] - centre[:, None]) / SPEED_OF_LIGHT_M_PER_S
+            cdf = response_cdf(delay_s, acq.irf_fwhm_s, acq.irf_tail_fraction, acq.irf_tail_s)
+        else:
+            cdf = ndtr((edges_m[None, :] - centre[:, None]) / sigma_m)
         out += acq.dwell_s * acq.visible_feature_counts_per_s * np.diff(cdf, axis=1)
     if acq.interreflection_fraction > 0:
         from scipy.signal import lfilter
@@ -617,7 +667,7 @@ def simulate(
         spot_angles_rad=default_spot_angles_rad(acq.num_spots, acq.spot_span_rad),
         dwell_s=acq.dwell_s,
         first_bin_s=resolve_first_bin_s(scene, acq),
-        irf=_irf(acq),
+        irf=acquisition_irf(acq),
         truth=scene,
         provenance=Provenance(
             source=scene.name or "simulated",
