@@ -357,6 +357,18 @@ def test_very_short_run_still_writes_strict_json(box_file, tmp_path):
     assert "r-hat" in stdout.lower() and "ess" in stdout.lower()
 
 
+def test_one_chain_says_r_hat_is_not_computed(box_file, tmp_path):
+    """R-hat compares chains: with one it is not computed, which is not poor agreement."""
+    out = tmp_path / "out.json"
+    rc, stdout, err = _run(
+        ["reconstruct", str(box_file), "-o", str(out), "--iterations", "40", "--chains", "1"]
+    )
+    assert rc == 0, err
+    assert "1 chain x 40 moves" in stdout
+    assert "max R-hat not computed (one chain, nothing to compare)" in stdout
+    assert "poor agreement" not in stdout and "nan" not in stdout.lower()
+
+
 def test_budget_too_small_for_ess_is_an_error(box_file, tmp_path):
     """Two moves per wedge leave one sample per chain: no ESS can be estimated."""
     out = tmp_path / "out.json"

@@ -259,15 +259,22 @@ def _summary(result, output: Path, args) -> None:
             print(f"ceiling:  {c.height_m:.2f} +- {c.height_std_m:.2f} m, albedo {c.albedo:.2f}")
         else:
             print("ceiling:  none detected (no ceiling light in the data)")
+    chains = result.settings.get("chains")
     print(
-        f"runtime:  {result.runtime_s:.1f} s, {result.settings.get('chains')} chains x "
+        f"runtime:  {result.runtime_s:.1f} s, {chains} chain{'' if chains == 1 else 's'} x "
         f"{result.settings.get('iterations')} moves per wedge per level"
     )
-    agree = "good" if worst <= 1.05 else ("fair" if worst < 1.3 else "poor")
     fit = result.diagnostics.get("fit", {})
     chi2 = f"; fit chi2/dof {fit['chi2_per_dof']:.3f}" if "chi2_per_dof" in fit else ""
+    if worst != worst:  # NaN: no R-hat (one chain, or too few draws)
+        why = "one chain, nothing to compare" if chains == 1 else "too few draws"
+        rhat_text = f"max R-hat not computed ({why})"
+    else:
+        agree = "good" if worst <= 1.05 else ("fair" if worst < 1.3 else "poor")
+        rhat_text = f"max R-hat {worst:.2f} ({agree} agreement)"
+    ess_text = f"min bulk ESS {least:.0f}" if least == least else "min bulk ESS not computed"
     print(
-        f"chains:   max R-hat {worst:.2f} ({agree} agreement), min bulk ESS {least:.0f} "
+        f"chains:   {rhat_text}, {ess_text} "
         f"(facet count, ceiling, log posterior; rank-normalised, Vehtari et al. 2021){chi2}"
     )
     terms = _terms_line(result.model.get("nuisance") or {})
