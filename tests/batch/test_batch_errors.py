@@ -43,6 +43,7 @@ CASES = {
     "empty inputs": ("inputs: []\n", "'inputs' must list"),
     "glob matching nothing": ("inputs: ['nothing_here/*.mat']\n", "matches no file"),
     "missing file": ("inputs: ['absent.h5']\n", "no such file"),
+    "input is a folder": ("inputs: ['{folder}']\n", "is a folder, not a measurement file"),
     "unknown settings key": (
         "inputs: ['{box}']\nsettings: {{iteration: 10}}\n",
         "unknown setting 'iteration'",
@@ -61,7 +62,7 @@ CASES = {
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_bad_manifest_is_one_line_and_touches_nothing(case, inputs, earlier, tmp_path):
     text, message = CASES[case]
-    manifest = write_manifest(tmp_path, text.format(box=inputs / "box_a.h5"))
+    manifest = write_manifest(tmp_path, text.format(box=inputs / "box_a.h5", folder=inputs))
     out, files = earlier
     rc, stdout, stderr = _run(["batch", str(manifest), "-o", str(out)])
     assert rc == 2

@@ -122,8 +122,14 @@ def _expand_inputs(value: Any, base: Path, source: str) -> tuple[str, ...]:
                 if not found:
                     raise ErtiError(f"{source}: the glob {item!r} matches no file")
             else:
+                if pattern.is_dir():
+                    raise ErtiError(
+                        f"{source}: input {item!r} is a folder, not a measurement file "
+                        f"(a glob such as '{item.rstrip('/')}/*.mat' takes its files)"
+                    )
                 if not pattern.is_file():
-                    raise ErtiError(f"{source}: input {item!r}: no such file")
+                    what = "no such file" if not pattern.exists() else "not a regular file"
+                    raise ErtiError(f"{source}: input {item!r}: {what}")
                 found = [str(pattern)]
             found = [str(Path(p).resolve()) for p in found]
         out += found
