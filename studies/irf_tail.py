@@ -14,7 +14,11 @@ nearest-surface score and the step heights (the measures of docs/results.md). ``
 is the Gaussian alone built the same way, the reference.
 
     .venv/bin/python studies/irf_tail.py [FILES] [--variants 0:0,0.1:150,0.2:150,0.1:300]
-        [--seeds 0]
+        [--seeds 0] [--simulate]
+
+``--simulate`` asks the converse question on known truth: the staircase's layout
+(``truth/staircase.yaml``) simulated with each tail (``acquisition.irf_tail_fraction``,
+``irf_tail_s``), reconstructed with its true response and with the Gaussian alone.
 
 (36 reconstructions for the nine default files and four variants: about 5 minutes on 2
 quiet cores.)
@@ -40,11 +44,45 @@ FILES = (
 )
 
 
+def _simulated(truth, variants, seeds, scores) -> None:
+    """The truth's layout simulated (2020-like acquisition, photon seed 1) with each tail,
+    reconstructed with the file's own (tailed) response and with the 100 ps Gaussian of
+    the settings (the file's response dropped): what an unmodelled tail does to the fit,
+    the ceiling and the steps."""
+    import dataclasses
+
+    from erti.simulate import Acquisition, simulate
+
+    for fraction, tau_ps in variants:
+        tau_s = tau_ps * 1e-12 if fraction > 0 else 150e-12
+        acq = dataclasses.replace(Acquisition(), irf_tail_fraction=fraction, irf_tail_s=tau_s)
+        meas = simulate(truth, acq, rng=1)
+        for label, m in (("true response", meas), ("Gaussian only", meas.replace(irf=None))):
+            for seed in seeds:
+                res = reconstruct(m, preset_settings("default"), seed=seed)
+                t = scores(res, truth)
+                steps = " ".join(f"{100 * x:.1f}" for x in t["steps_m"])
+                print(
+                    f"simulated f {fraction:4.2f} tau {tau_ps:4.0f} ps, {label}, seed {seed}: "
+                    f"chi2/dof {res.diagnostics['fit']['chi2_per_dof']:.4f}  ceiling "
+                    f"{res.ceiling.height_m:.3f} m  survey {t['near_ok']}/{t['near_total']}  "
+                    f"steps {steps} cm",
+                    flush=True,
+                )
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", help="file stems (default: the nine of docs/model.md)")
     ap.add_argument("--variants", default="0:0,0.1:150,0.2:150,0.1:300", help="f:tau_ps,...")
     ap.add_argument("--seeds", default="0")
+    ap.add_argument(
+        "--simulate",
+        action="store_true",
+        help="instead: simulate the staircase's layout with each variant's tail "
+        "(acquisition.irf_tail_fraction, irf_tail_s) and fit it with its true response and "
+        "with the Gaussian alone",
+    )
     args = ap.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from real_data import _truth_scores, staircase_truth  # studies/real_data.py
@@ -52,6 +90,9 @@ def main(argv=None) -> None:
     truth = staircase_truth(DATA)
     variants = [tuple(float(x) for x in v.split(":")) for v in args.variants.split(",")]
     seeds = [int(s) for s in args.seeds.split(",")]
+    if args.simulate:
+        _simulated(truth, variants, seeds, _truth_scores)
+        return
     for stem in args.files or FILES:
         meas = read_measurement(DATA / f"{stem}.mat")
         for fraction, tau_ps in variants:
