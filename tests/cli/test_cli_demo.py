@@ -128,6 +128,9 @@ def test_demo_summary_matches_the_files(demo_run):
         (["--scene", "no-such-scene"], "no-such-scene"),
         (["--iterations", "0"], "iterations"),
         (["--seed", "-1"], "invalid seed -1"),
+        (["--iterations", "2.5"], "invalid count '2.5': not an integer"),
+        (["--iterations", "nan"], "invalid count 'nan': not an integer"),
+        (["--iterations", "0e0"], "iterations"),  # an integral float, then the range check
     ],
 )
 def test_demo_bad_options_give_one_line(tmp_path, capsys, argv, match):

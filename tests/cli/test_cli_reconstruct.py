@@ -326,7 +326,8 @@ def test_authors_reconstruction_as_input(tmp_path, data_dir):
 
 
 @pytest.mark.parametrize(
-    "option, value", [("--iterations", "0"), ("--chains", "0"), ("--iterations", "-5")]
+    "option, value",
+    [("--iterations", "0"), ("--chains", "0"), ("--iterations", "-5"), ("--iterations", "0e3")],
 )
 def test_zero_iterations_or_chains(box_file, tmp_path, option, value):
     out = tmp_path / "out.json"
@@ -358,10 +359,11 @@ def test_very_short_run_still_writes_strict_json(box_file, tmp_path):
 
 
 def test_one_chain_says_r_hat_is_not_computed(box_file, tmp_path):
-    """R-hat compares chains: with one it is not computed, which is not poor agreement."""
+    """R-hat compares chains: with one it is not computed, which is not poor agreement.
+    (The counts written as integral floats, 4e1 and 1.0, are the integers.)"""
     out = tmp_path / "out.json"
     rc, stdout, err = _run(
-        ["reconstruct", str(box_file), "-o", str(out), "--iterations", "40", "--chains", "1"]
+        ["reconstruct", str(box_file), "-o", str(out), "--iterations", "4e1", "--chains", "1.0"]
     )
     assert rc == 0, err
     assert "1 chain x 40 moves" in stdout

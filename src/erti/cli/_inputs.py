@@ -36,6 +36,24 @@ def seed_type(text: str) -> int:
     return value
 
 
+def count_type(text: str) -> int:
+    """argparse type of a count (``--iterations``, ``--chains``, ``--workers``): an
+    integer, also written as an integral float (``1e4``, ``3000.0``) as a config file
+    may write it; ``2.5``, ``nan`` and values beyond 2**53 are not counts. The range is
+    checked by the settings, which name the option."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value == value and abs(value) <= 2.0**53 and value.is_integer()):
+        raise argparse.ArgumentTypeError(f"invalid count {text[:40]!r}: not an integer")
+    return int(value)
+
+
 def path_arg(text: str) -> str:
     """argparse type of a file or folder option: any path but the empty one (an unset
     shell variable, ``-o "$OUT"``, would otherwise mean 'here', or 'not given')."""

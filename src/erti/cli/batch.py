@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from erti.cli._inputs import path_arg
+from erti.cli._inputs import count_type, path_arg
 from erti.errors import ErtiError
 
 
@@ -34,7 +34,7 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--workers",
-        type=int,
+        type=count_type,
         default=None,
         help="LocalCluster worker processes (default: cores // chains, at least 1)",
     )

@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from erti.cli._inputs import check_outputs, path_arg, seed_type
+from erti.cli._inputs import check_outputs, count_type, path_arg, seed_type
 from erti.errors import ErtiError
 
 __all__ = ["register", "run"]
@@ -66,7 +66,7 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=seed_type, default=0, help="seed of photon noise and sampler (0)")
     p.add_argument(
         "--iterations",
-        type=int,
+        type=count_type,
         default=None,
         metavar="N",
         help="moves per wedge per resolution level (default: the reconstruction default)",

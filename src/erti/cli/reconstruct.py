@@ -10,7 +10,7 @@ import sys
 import threading
 from pathlib import Path
 
-from erti.cli._inputs import check_outputs, file_sha256, path_arg, seed_type
+from erti.cli._inputs import check_outputs, count_type, file_sha256, path_arg, seed_type
 from erti.errors import ErtiError
 
 
@@ -38,12 +38,15 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--iterations",
-        type=int,
+        type=count_type,
         default=None,
         help="moves per wedge per resolution level (default 3000)",
     )
     p.add_argument(
-        "--chains", type=int, default=None, help="independent chains, run in parallel (default 2)"
+        "--chains",
+        type=count_type,
+        default=None,
+        help="independent chains, run in parallel (default 2)",
     )
     p.add_argument(
         "--config",
