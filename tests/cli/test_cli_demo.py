@@ -95,7 +95,7 @@ def test_demo_summary_matches_the_files(demo_run):
 
     # step heights, recomputed from the staircase file's step fronts: the wedges whose
     # bisector lies within each front's azimuth span (145-127, 127-110, 110-95 deg),
-    # each wedge's nearest facet if nearer than 1.35 m, mean height
+    # each wedge's nearest facet if nearer than 1.35 m, median height
     fronts = [  # (p0, p1, height) of the three step fronts in staircase.yaml
         ((-0.885, 0.619), (-0.626, 0.828), 0.3),
         ((-0.626, 0.828), (-0.368, 1.036), 0.6),
@@ -116,7 +116,7 @@ def test_demo_summary_matches_the_files(demo_run):
                 heights.append(mine[0].height_m)
         assert f"true {height * 100:.0f} cm" in ln
         if heights:
-            assert f"found {np.mean(heights) * 100:.0f} cm" in ln, ln
+            assert f"found {np.median(heights) * 100:.0f} cm" in ln, ln
             assert f"{len(heights)} with a facet" in ln
         else:
             assert "found none" in ln

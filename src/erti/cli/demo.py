@@ -193,7 +193,9 @@ def _ceiling_text(result, scene) -> str:
 
 
 def _print_steps(name, scene, result) -> None:
-    """Per true step (its wedges from the truth), the mean height of the facets found."""
+    """Per true step (its wedges from the truth), the median height of the facets found
+    (the median, as docs/results.md measures steps: a wedge at a step's end whose nearest
+    facet is the next step does not move it)."""
     from erti.steps import step_heights, truth_step_groups
 
     groups = truth_step_groups(scene, result)  # true height -> wedges whose bisector hits it
@@ -207,9 +209,9 @@ def _print_steps(name, scene, result) -> None:
         max_range_m=STEP_NEAR_M,
         max_height_m=math.inf,
     )
-    print(f"steps:      mean height of each wedge's nearest facet within {STEP_NEAR_M} m:")
+    print(f"steps:      median height of each wedge's nearest facet within {STEP_NEAR_M} m:")
     for i, (true_m, step) in enumerate(zip(groups, steps, strict=True)):
-        found = "none" if step.num_facets == 0 else f"{step.mean_height_m * 100:.0f} cm"
+        found = "none" if step.num_facets == 0 else f"{step.height_m * 100:.0f} cm"
         print(
             f"            step {i + 1}: true {true_m * 100:.0f} cm, found {found} "
             f"(wedges {step.wedges[0]}-{step.wedges[-1]}, {step.num_facets} with a facet)"
