@@ -6,22 +6,6 @@ import numpy as np
 import pytest
 
 from erti.cli import main
-from erti.io.hdf5 import write_measurement
-from erti.measurement import Measurement
-
-
-@pytest.fixture
-def meas_file(tmp_path):
-    rng = np.random.default_rng(3)
-    meas = Measurement(
-        counts=rng.poisson(20.0, size=(5, 120)),
-        bin_width_s=16e-12,
-        spot_angles_rad=np.linspace(0.0, -2.8, 5),
-        dwell_s=2.0,
-    )
-    path = tmp_path / "m.h5"
-    write_measurement(meas, path)
-    return path
 
 
 @pytest.mark.parametrize("radius", ["0", "-0.01", "nan", "inf"])

@@ -9,23 +9,6 @@ import numpy as np
 import pytest
 
 from erti.cli import main
-from erti.io.hdf5 import write_measurement
-from erti.measurement import Measurement
-
-
-@pytest.fixture
-def short_dwell_file(tmp_path):
-    """5 spots of 1 s dwell (shorter than the default dwell step of 5 s)."""
-    rng = np.random.default_rng(4)
-    meas = Measurement(
-        counts=rng.poisson(30.0, size=(5, 200)),
-        bin_width_s=16e-12,
-        spot_angles_rad=np.linspace(0.0, -2.8, 5),
-        dwell_s=1.0,
-    )
-    path = tmp_path / "m.h5"
-    write_measurement(meas, path)
-    return path
 
 
 @pytest.fixture
@@ -64,13 +47,13 @@ def sessions(monkeypatch):
     ],
 )
 def test_ignored_or_impossible_options_are_refused(
-    short_dwell_file, tmp_path, capsys, sessions, extra, words
+    meas_file, tmp_path, capsys, sessions, extra, words
 ):
     """Each was ignored without a word (exit 0, or a watch that waits with the default
     span in place of the one given: 0 was taken as 'not given', and without --spots the
     span was never used)."""
     out = tmp_path / "o.json"
-    argv = [a.format(m=short_dwell_file, d=tmp_path) for a in extra]
+    argv = [a.format(m=meas_file, d=tmp_path) for a in extra]
     assert main(["live", *argv, "-o", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("erti: error: ") and err.count("\n") == 1, err
@@ -78,12 +61,12 @@ def test_ignored_or_impossible_options_are_refused(
     assert not sessions and not out.exists()
 
 
-def test_adaptive_default_step_fits_a_short_dwell(short_dwell_file, tmp_path, sessions):
+def test_adaptive_default_step_fits_a_short_dwell(meas_file, tmp_path, sessions):
     """The default dwell step (5 s) made --adaptive fail on a file of 1 s spots ('dwell
     step must lie in [0.001, 1] s, got 5.0', a value the user never gave); it is now at
     most the maximum dwell."""
     out = tmp_path / "o.json"
-    argv = ["live", "--replay", str(short_dwell_file), "-o", str(out), "--adaptive", "--quiet"]
+    argv = ["live", "--replay", str(meas_file), "-o", str(out), "--adaptive", "--quiet"]
     assert main(argv) == 0
     policy = sessions["replay"]["adaptive"]
     assert (policy.max_dwell_s, policy.step_s) == (1.0, 1.0)

@@ -15,7 +15,6 @@ import pytest
 from erti.cli import build_parser, main
 from erti.io.hdf5 import write_measurement
 from erti.io.read import read_measurement
-from erti.measurement import Measurement, default_spot_angles_rad
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -34,20 +33,6 @@ def _one_line(err: str) -> str:
     lines = err.splitlines()
     assert len(lines) == 1 and lines[0].startswith("erti: error: "), err
     return lines[0]
-
-
-@pytest.fixture
-def meas_file(tmp_path) -> Path:
-    rng = np.random.default_rng(1)
-    meas = Measurement(
-        counts=rng.poisson(30.0, size=(4, 300)),
-        bin_width_s=16e-12,
-        spot_angles_rad=default_spot_angles_rad(4),
-        dwell_s=1.0,
-    )
-    path = tmp_path / "m.h5"
-    write_measurement(meas, path)
-    return path
 
 
 def _unchanged(folder: Path):
@@ -233,6 +218,20 @@ def test_a_dataset_name_input_is_not_overwritten(data_dir, tmp_path, monkeypatch
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cache", "data"]  # nothing else
 
 
+def _refused_in_an_empty_folder(argv, meas_file, tmp_path, monkeypatch) -> str:
+    """Run ``argv`` ({m}: a measurement, {r}: a result file) in an empty working folder;
+    it must fail with exit 2 and one error line, writing nothing there. The line."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    result = tmp_path / "r.json"
+    result.write_text("{}")
+    rc, _, err = _run([a.format(m=meas_file, r=result) for a in argv])
+    assert rc == 2, err
+    assert list(work.iterdir()) == []
+    return _one_line(err)
+
+
 @pytest.mark.parametrize(
     "argv",
     [
@@ -257,15 +256,7 @@ def test_an_empty_path_is_refused(meas_file, tmp_path, monkeypatch, argv):
     """'-o "$OUT"' with OUT unset: reconstruct took -o '' (and --config '') as not given,
     plot and demo wrote their files into the current folder; the others said '-o .: is a
     directory'. An empty path is now a usage error, before any work."""
-    work = tmp_path / "work"
-    work.mkdir()
-    monkeypatch.chdir(work)
-    result = tmp_path / "r.json"
-    result.write_text("{}")
-    rc, _, err = _run([a.format(m=meas_file, r=result) for a in argv])
-    line = _one_line(err)
-    assert rc == 2 and "empty path" in line, err
-    assert list(work.iterdir()) == []
+    assert "empty path" in _refused_in_an_empty_folder(argv, meas_file, tmp_path, monkeypatch)
 
 
 @pytest.mark.parametrize(
@@ -283,15 +274,8 @@ def test_an_empty_path_is_refused(meas_file, tmp_path, monkeypatch, argv):
 def test_an_output_file_written_as_a_folder_is_refused(meas_file, tmp_path, monkeypatch, argv):
     """Path() drops a trailing slash, so '-o out.h5/' (a folder to the shell, to cp and to
     the user) was written as the file out.h5."""
-    work = tmp_path / "work"
-    work.mkdir()
-    monkeypatch.chdir(work)
-    result = tmp_path / "r.json"
-    result.write_text("{}")
-    rc, _, err = _run([a.format(m=meas_file, r=result) for a in argv])
-    line = _one_line(err)
-    assert rc == 2 and "ends with '/', a folder" in line, err
-    assert list(work.iterdir()) == []
+    line = _refused_in_an_empty_folder(argv, meas_file, tmp_path, monkeypatch)
+    assert "ends with '/', a folder" in line
 
 
 def test_a_line_break_in_a_message_is_written_as_backslash_n(tmp_path, meas_file):
