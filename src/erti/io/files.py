@@ -8,9 +8,11 @@ forever, so every reader of erti checks first that its input is a regular file
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import stat
+from collections.abc import Iterator
 from pathlib import Path
 
 from erti.errors import ErtiError
@@ -102,3 +104,24 @@ def file_sha256(path: str | os.PathLike) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+@contextlib.contextmanager
+def read_errors(path: str | os.PathLike, kind: str) -> Iterator[None]:
+    """Make whatever a reading library raises inside the block one :class:`ErtiError` line.
+
+    h5py and scipy raise ``OSError``, ``KeyError``, ``ValueError``, ``zlib.error``... on
+    a damaged file; each becomes ``PATH: cannot read KIND (truncated or corrupt?):
+    DETAIL`` (the first line of its message, at most 200 characters), a ``MemoryError``
+    ``PATH: out of memory while reading the KIND``. An :class:`ErtiError` passes as it is.
+    ``kind`` names the format, e.g. ``"HDF5 file"``.
+    """
+    try:
+        yield
+    except ErtiError:
+        raise
+    except MemoryError:
+        raise ErtiError(f"{path}: out of memory while reading the {kind}") from None
+    except Exception as exc:
+        detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        raise ErtiError(f"{path}: cannot read {kind} (truncated or corrupt?): {detail}") from None

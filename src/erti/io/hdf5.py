@@ -29,7 +29,7 @@ import numpy as np
 
 from erti.errors import ErtiError
 from erti.io.atomic import atomic_path
-from erti.io.files import check_input_file
+from erti.io.files import check_input_file, read_errors
 from erti.io.structured import parse_json
 from erti.limits import check_memory, short_repr
 from erti.measurement import Measurement, Provenance
@@ -273,36 +273,26 @@ def read_hdf5(path: str | os.PathLike) -> Measurement:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise ErtiError(f"{path}: cannot open HDF5 file (truncated or corrupt?): {exc}") from None
-    try:
-        with f:
-            _check_format(f, path)
-            _check_links(f, path)
-            counts = _dataset(f, "counts", path, 2)
-            angles = _dataset(f, "spot_angles_rad", path, 1)
-            bin_width_s = _float_attr(f, "bin_width_s", path)
-            dwell_s = _float_attr(f, "dwell_s", path)
-            first_known = _bool_attr(f, "first_bin_known", path)
-            first_bin_s = _float_attr(f, "first_bin_s", path) if first_known else None
-            irf = _dataset(f, "irf", path, 1) if "irf" in f else None
-            truth = _read_truth(_group(f, "truth", path), path) if "truth" in f else None
-            if "provenance" not in f:
-                raise ErtiError(f"{path}: missing group 'provenance'")
-            prov = _group(f, "provenance", path)
-            provenance = Provenance(
-                **{
-                    k: _str_attr(prov, k, path, "provenance/")
-                    for k in ("source", "format", "reader_version", "notes")
-                }
-            )
-    except ErtiError:
-        raise
-    except MemoryError:
-        raise ErtiError(f"{path}: out of memory while reading the HDF5 file") from None
-    except Exception as exc:  # h5py raises OSError/KeyError/... on damaged files
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ErtiError(
-            f"{path}: cannot read HDF5 file (truncated or corrupt?): {detail}"
-        ) from None
+    with read_errors(path, "HDF5 file"), f:  # a damaged file: one line
+        _check_format(f, path)
+        _check_links(f, path)
+        counts = _dataset(f, "counts", path, 2)
+        angles = _dataset(f, "spot_angles_rad", path, 1)
+        bin_width_s = _float_attr(f, "bin_width_s", path)
+        dwell_s = _float_attr(f, "dwell_s", path)
+        first_known = _bool_attr(f, "first_bin_known", path)
+        first_bin_s = _float_attr(f, "first_bin_s", path) if first_known else None
+        irf = _dataset(f, "irf", path, 1) if "irf" in f else None
+        truth = _read_truth(_group(f, "truth", path), path) if "truth" in f else None
+        if "provenance" not in f:
+            raise ErtiError(f"{path}: missing group 'provenance'")
+        prov = _group(f, "provenance", path)
+        provenance = Provenance(
+            **{
+                k: _str_attr(prov, k, path, "provenance/")
+                for k in ("source", "format", "reader_version", "notes")
+            }
+        )
 
     # Validate with this file named in any error, then restore the stored provenance.
     meas = Measurement(

@@ -58,6 +58,7 @@ from erti.constants import (
     MIN_WINDOW_S,
 )
 from erti.errors import ErtiError
+from erti.io.files import read_errors
 from erti.irf import fwhm_from_sigma, gaussian_irf
 from erti.limits import check_memory, memory_budget_bytes
 from erti.measurement import Measurement, Provenance, default_spot_angles_rad
@@ -80,11 +81,6 @@ _CLASS_BYTES = {
     "double": 8, "single": 4, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
     "int32": 4, "uint32": 4, "int64": 8, "uint64": 8, "logical": 1, "char": 2,
 }  # fmt: skip
-
-
-def _read_error(path: Path, exc: BaseException) -> ErtiError:
-    detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
-    return ErtiError(f"{path}: cannot read MATLAB file (truncated or corrupt?): {detail}")
 
 
 def _decompressed_bytes(path: Path, limit: float) -> float:
@@ -139,10 +135,8 @@ def _load(path: Path) -> dict:
     """
     import scipy.io
 
-    try:
+    with read_errors(path, "MATLAB file"):  # ValueError, TypeError, OSError, zlib.error...
         declared = scipy.io.whosmat(str(path))
-    except Exception as exc:  # scipy raises ValueError, TypeError, OSError, zlib.error, ...
-        raise _read_error(path, exc) from None
     wanted = []
     total = 0.0
     for name, shape, cls in declared:
@@ -164,14 +158,10 @@ def _load(path: Path) -> dict:
     check_memory(_decompressed_bytes(path, budget), "the file's variables, decompressed", str(path))
     if not wanted:
         return {}
-    try:
+    with read_errors(path, "MATLAB file"):
         return scipy.io.loadmat(
             str(path), squeeze_me=False, struct_as_record=False, variable_names=wanted
         )
-    except MemoryError:
-        raise ErtiError(f"{path}: out of memory while reading the MATLAB file") from None
-    except Exception as exc:
-        raise _read_error(path, exc) from None
 
 
 def _scalar(d: dict, key: str, path: Path) -> float:

@@ -282,7 +282,7 @@ def read_tal(path: str | os.PathLike) -> Measurement:
         for a number; in erti's ``scene_info`` too), data beyond the memory budget, or
         data a Measurement refuses (negative or fractional counts...).
     """
-    from erti.io.files import check_input_file
+    from erti.io.files import check_input_file, read_errors
     from erti.io.structured import parse_yaml
 
     h5py = _h5py()
@@ -292,45 +292,35 @@ def read_tal(path: str | os.PathLike) -> Measurement:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise ErtiError(f"{path}: cannot open HDF5 file ({exc})") from None
-    try:
-        with f:
-            if "H" not in f:
-                raise ErtiError(f"{path}: not a tal capture (no 'H' dataset)")
-            fmt = _scalar(f, "H_format", path)
-            if fmt != _HFORMAT["T_Li_Si"]:
-                names = {v: k for k, v in _HFORMAT.items()}
-                raise ErtiError(
-                    f"{path}: H_format {names.get(fmt, fmt)} is not an ERTI geometry "
-                    "(erti reads T_Li_Si: many laser spots, one sensor point)"
-                )
-            H = np.asarray(_dataset(f, "H", path))
-            if H.ndim != 3 or H.shape[2] != 1:
-                raise ErtiError(f"{path}: H must have shape (T, spots, 1), got {H.shape}")
-            if _scalar(f, "t_accounts_first_and_last_bounces", path):
-                raise ErtiError(
-                    f"{path}: times include the first and last bounces; erti needs them "
-                    "relative to the pulse's return from the edge base"
-                )
-            delta_t = _scalar(f, "delta_t", path)
-            if delta_t is None:
-                raise ErtiError(f"{path}: delta_t is missing")
-            t_start = _scalar(f, "t_start", path)
-            lasers = _dataset(f, "laser_grid_xyz", path)
-            if lasers is not None:
-                lasers = np.asarray(lasers)
-                if lasers.dtype.kind not in "iuf":
-                    raise ErtiError(f"{path}: laser_grid_xyz must be numeric, got {lasers.dtype}")
-                lasers = lasers.astype(float)
-            info_raw = _note_text(_dataset(f, "scene_info", path))
-    except ErtiError:
-        raise
-    except MemoryError:
-        raise ErtiError(f"{path}: out of memory while reading the HDF5 file") from None
-    except Exception as exc:  # h5py raises OSError/KeyError/... on damaged files
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ErtiError(
-            f"{path}: cannot read HDF5 file (truncated or corrupt?): {detail}"
-        ) from None
+    with read_errors(path, "HDF5 file"), f:  # a damaged file: one line
+        if "H" not in f:
+            raise ErtiError(f"{path}: not a tal capture (no 'H' dataset)")
+        fmt = _scalar(f, "H_format", path)
+        if fmt != _HFORMAT["T_Li_Si"]:
+            names = {v: k for k, v in _HFORMAT.items()}
+            raise ErtiError(
+                f"{path}: H_format {names.get(fmt, fmt)} is not an ERTI geometry "
+                "(erti reads T_Li_Si: many laser spots, one sensor point)"
+            )
+        H = np.asarray(_dataset(f, "H", path))
+        if H.ndim != 3 or H.shape[2] != 1:
+            raise ErtiError(f"{path}: H must have shape (T, spots, 1), got {H.shape}")
+        if _scalar(f, "t_accounts_first_and_last_bounces", path):
+            raise ErtiError(
+                f"{path}: times include the first and last bounces; erti needs them "
+                "relative to the pulse's return from the edge base"
+            )
+        delta_t = _scalar(f, "delta_t", path)
+        if delta_t is None:
+            raise ErtiError(f"{path}: delta_t is missing")
+        t_start = _scalar(f, "t_start", path)
+        lasers = _dataset(f, "laser_grid_xyz", path)
+        if lasers is not None:
+            lasers = np.asarray(lasers)
+            if lasers.dtype.kind not in "iuf":
+                raise ErtiError(f"{path}: laser_grid_xyz must be numeric, got {lasers.dtype}")
+            lasers = lasers.astype(float)
+        info_raw = _note_text(_dataset(f, "scene_info", path))
     info = {}
     if info_raw is not None:
         # the bounded parser (alias bombs, deep nesting); a malformed note is ignored
