@@ -46,6 +46,7 @@ __all__ = [
     "rebin_irf",
     "response_cdf",
     "sigma_from_fwhm",
+    "tailed_irf_samples",
 ]
 
 #: Full width at half maximum of a Gaussian over its standard deviation, 2 sqrt(2 ln 2).
@@ -146,10 +147,17 @@ def gaussian_irf_with_tail(
     fwhm_s, f, tail_s = _tail_parameters(fwhm_s, tail_fraction, tail_s)
     bin_width_s = _positive_seconds(bin_width_s, "irf bin_width_s")
     sigma = sigma_from_fwhm(fwhm_s)
-    m = max(1, math.ceil((4.0 * sigma + 10.0 * tail_s) / bin_width_s))
+    m = (tailed_irf_samples(fwhm_s, bin_width_s, tail_s) - 1) // 2
     edges_s = (np.arange(-m - 0.5, m + 1.0, 1.0)) * bin_width_s  # eq. (I.2)'s bin edges
     samples = np.clip(np.diff(_tailed_cdf(edges_s, sigma, f, tail_s)), 0.0, None)
     return samples / samples.sum()
+
+
+def tailed_irf_samples(fwhm_s: float, bin_width_s: float, tail_s: float) -> int:
+    """Length ``2 m + 1`` of :func:`gaussian_irf_with_tail`'s response, without building
+    it: ``m = max(1, ceil((4 sigma + 10 tau) / bin_width_s))``."""
+    sigma = sigma_from_fwhm(float(fwhm_s))
+    return 2 * max(1, math.ceil((4.0 * sigma + 10.0 * float(tail_s)) / float(bin_width_s))) + 1
 
 
 def _tail_parameters(

@@ -11,6 +11,7 @@ rationale and the figures are in ``docs/limits.md``.
 
 from __future__ import annotations
 
+import math
 import os
 import reprlib
 
@@ -21,6 +22,7 @@ __all__ = [
     "MEMORY_BUDGET_ENV",
     "check_memory",
     "format_bytes",
+    "integral",
     "memory_budget_bytes",
     "short_repr",
 ]
@@ -36,6 +38,32 @@ _REPR.maxstring = 40
 _REPR.maxother = 40
 _REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 4
 _REPR.maxlevel = 2
+
+
+#: Largest float taken as an integer: every integer up to it is exact in a double.
+_MAX_EXACT_FLOAT = 2.0**53
+
+
+def integral(value: object) -> int | None:
+    """``value`` as an ``int`` if it is one, or a float with an integral value, else None.
+
+    A config writes ``iterations: 1e4`` for ten thousand moves, which YAML 1.2 (and the
+    command line's ``--iterations 1e4``) reads as the float 10000.0; it means the
+    integer. ``2.5``, NaN, infinities, booleans and floats beyond 2**53 (where doubles
+    skip integers) are not integers.
+    """
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int):
+        return value
+    if (
+        isinstance(value, float)
+        and math.isfinite(value)
+        and value.is_integer()
+        and abs(value) <= _MAX_EXACT_FLOAT
+    ):
+        return int(value)
+    return None
 
 
 def short_repr(value: object) -> str:

@@ -24,7 +24,14 @@ from erti.constants import (
 from erti.errors import ErtiError
 from erti.scene import Scene
 
-__all__ = ["Measurement", "Provenance", "default_spot_angles_rad"]
+__all__ = ["Measurement", "Provenance", "default_spot_angles_rad", "max_irf_samples"]
+
+
+def max_irf_samples(num_bins: int) -> int:
+    """Most samples an instrument response of a ``num_bins``-bin measurement may have:
+    ``max(2 num_bins + 1, 1001)`` (twice the window; a longer one is not a response of
+    this measurement, and a huge one would only cost time: docs/limits.md)."""
+    return max(2 * int(num_bins) + 1, 1001)
 
 
 @dataclass(frozen=True)
@@ -199,7 +206,7 @@ class Measurement:
             irf = raw.astype(float)
             if irf.ndim != 1 or irf.size % 2 != 1:
                 raise ErtiError(f"{src}: irf must be 1-D with an odd number of samples")
-            longest = max(2 * counts.shape[1] + 1, 1001)
+            longest = max_irf_samples(counts.shape[1])
             if irf.size > longest:
                 raise ErtiError(
                     f"{src}: irf has {irf.size} samples, more than {longest} (twice the "

@@ -43,14 +43,19 @@ from erti.constants import (
 )
 from erti.errors import ErtiError
 from erti.irf import (
-    FWHM_PER_SIGMA,
     MAX_TAIL_S,
     gaussian_irf,
     gaussian_irf_with_tail,
     response_cdf,
+    tailed_irf_samples,
 )
 from erti.limits import check_memory, short_repr
-from erti.measurement import Measurement, Provenance, default_spot_angles_rad
+from erti.measurement import (
+    Measurement,
+    Provenance,
+    default_spot_angles_rad,
+    max_irf_samples,
+)
 from erti.render import DEFAULT_PATCH_SIZE_M, RelayLobe, render_spot_histograms
 from erti.scene import MAX_NAME_LENGTH, Scene
 
@@ -232,14 +237,12 @@ class Acquisition:
         if self.irf_tail_fraction > 0:
             if self.irf_fwhm_s is None:
                 raise bad("irf_tail_fraction", "0 without a Gaussian core (irf_fwhm_s: null)")
-            # the response's samples, bounded like a measurement's (erti.measurement)
-            half = math.ceil(
-                (4.0 * self.irf_fwhm_s / FWHM_PER_SIGMA + 10.0 * self.irf_tail_s) / self.bin_width_s
-            )
-            if 2 * half + 1 > max(2 * self.num_bins + 1, 1001):
+            # the response's samples, bounded like a measurement's
+            samples = tailed_irf_samples(self.irf_fwhm_s, self.bin_width_s, self.irf_tail_s)
+            if samples > max_irf_samples(self.num_bins):
                 raise bad(
                     "irf_tail_s",
-                    f"short enough for the response ({2 * half + 1} samples) to fit "
+                    f"short enough for the response ({samples} samples) to fit "
                     f"max(2 x num_bins + 1, 1001) samples",
                 )
         for key in (

@@ -17,6 +17,7 @@ from pathlib import Path
 from erti.errors import ErtiError
 from erti.io.atomic import check_output_path
 from erti.io.files import file_sha256
+from erti.limits import integral
 from erti.reconstruction import Reconstruction, load_reconstruction
 
 #: Largest seed accepted on the command line (numpy seeds are non-negative integers).
@@ -46,12 +47,12 @@ def count_type(text: str) -> int:
     except ValueError:
         pass
     try:
-        value = float(text)
+        value = integral(float(text))
     except ValueError:
-        value = float("nan")
-    if not (value == value and abs(value) <= 2.0**53 and value.is_integer()):
+        value = None
+    if value is None:
         raise argparse.ArgumentTypeError(f"invalid count {text[:40]!r}: not an integer")
-    return int(value)
+    return value
 
 
 def path_arg(text: str) -> str:

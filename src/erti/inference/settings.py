@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from erti.errors import ErtiError
-from erti.limits import short_repr
+from erti.limits import integral, short_repr
 
 __all__ = [
     "MAX_CHAINS",
@@ -54,32 +54,6 @@ MARK_PRIOR_STDS = (
     "orientation_std",
     "orientation_step_std",
 )
-
-
-#: Largest float taken as an integer setting: every integer up to it is exact in a double.
-_MAX_EXACT_FLOAT = 2.0**53
-
-
-def _integral(value: Any) -> int | None:
-    """``value`` as an ``int`` if it is one, or a float with an integral value, else None.
-
-    A YAML file (or ``--set``) writes ``iterations: 1e4`` for ten thousand moves, which
-    YAML 1.2 reads as the float 10000.0; it means the integer, so it is taken as one.
-    ``2.5``, ``.nan``, ``.inf``, booleans and floats beyond 2**53 (where doubles skip
-    integers) are not integers.
-    """
-    if isinstance(value, bool):
-        return None
-    if isinstance(value, int):
-        return value
-    if (
-        isinstance(value, float)
-        and math.isfinite(value)
-        and value.is_integer()
-        and abs(value) <= _MAX_EXACT_FLOAT
-    ):
-        return int(value)
-    return None
 
 
 @dataclass(frozen=True)
@@ -661,10 +635,10 @@ class ReconstructionSettings:
                         f"{source}: {key} must be true or false, got {short_repr(value)}"
                     )
             elif isinstance(default, int) and not isinstance(default, bool):
-                integral = _integral(value)
-                if integral is None:
+                integral_value = integral(value)
+                if integral_value is None:
                     raise ErtiError(f"{source}: {key} must be an integer, got {short_repr(value)}")
-                value = integral
+                value = integral_value
             elif isinstance(default, float) or (default is None and key != "likelihood"):
                 if value is not None and (
                     isinstance(value, bool) or not isinstance(value, (int, float))
