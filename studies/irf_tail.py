@@ -44,6 +44,12 @@ FILES = (
 )
 
 
+def _tail_s(fraction: float, tau_ps: float) -> float:
+    """The variant's tail length (s); for f = 0 (the Gaussian alone, built the same way on
+    the same kind of support) any length does, 150 ps is used."""
+    return tau_ps * 1e-12 if fraction > 0 else 150e-12
+
+
 def _simulated(truth, variants, seeds, scores) -> None:
     """The truth's layout simulated (2020-like acquisition, photon seed 1) with each tail,
     reconstructed with the file's own (tailed) response and with the 100 ps Gaussian of
@@ -54,7 +60,7 @@ def _simulated(truth, variants, seeds, scores) -> None:
     from erti.simulate import Acquisition, simulate
 
     for fraction, tau_ps in variants:
-        tau_s = tau_ps * 1e-12 if fraction > 0 else 150e-12
+        tau_s = _tail_s(fraction, tau_ps)
         acq = dataclasses.replace(Acquisition(), irf_tail_fraction=fraction, irf_tail_s=tau_s)
         meas = simulate(truth, acq, rng=1)
         for label, m in (("true response", meas), ("Gaussian only", meas.replace(irf=None))):
@@ -96,8 +102,7 @@ def main(argv=None) -> None:
     for stem in args.files or FILES:
         meas = read_measurement(DATA / f"{stem}.mat")
         for fraction, tau_ps in variants:
-            # f = 0: the Gaussian alone on the same kind of support (the tail length unused)
-            tau_s = tau_ps * 1e-12 if fraction > 0 else 150e-12
+            tau_s = _tail_s(fraction, tau_ps)
             irf = gaussian_irf_with_tail(1e-10, meas.bin_width_s, fraction, tau_s)
             for seed in seeds:
                 res = reconstruct(meas.replace(irf=irf), preset_settings("default"), seed=seed)
